@@ -8,7 +8,10 @@ Printed:
   per distinct table), then warm on 1 and on 2 workers (the tables are in the cache);
 * speed-up = wall(1 worker) / wall(2 workers), warm, without the cluster start-up and with it;
 * per-point overhead of the engine = (warm sweep on 1 worker, cluster start excluded, minus the
-  same 8 points run one after the other in this process without Dask) / 8.
+  same 8 points run one after the other in this process without Dask) / 8;
+* the machine's own ceiling: the speed-up of a trivially parallel job (a pure-Python loop, about
+  2.5 s, in 1 process and then in 2 processes at once). On this sandbox's 2 vCPUs it was 1.5-1.9,
+  not 2: two busy processes each ran 4-33 % slower than one alone (the vCPUs share the host).
 
 Run: PYTHONPATH=fmu_src:cosim python bench/bench_sweep.py   (about 2 min on 2 idle cores)
 """
@@ -16,6 +19,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -58,6 +63,19 @@ def serial(cache: Path, out: Path) -> float:
     return time.perf_counter() - t0
 
 
+SPIN = "import time; t = time.perf_counter(); s = 0\nfor i in range(15_000_000): s += i\nprint(time.perf_counter() - t)"
+
+
+def machine_ceiling(n: int = 2) -> tuple[float, float]:
+    """(seconds of the spin loop alone, speed-up of n copies at once over n copies in a row)."""
+    def spin(k):
+        procs = [subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.PIPE, text=True) for _ in range(k)]
+        return [float(p.communicate()[0]) for p in procs]
+    one = min(spin(1)[0] for _ in range(2))
+    par = max(spin(n))
+    return one, n * one / par
+
+
 def main():
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
@@ -73,8 +91,12 @@ def main():
                   f"{sum(t['computed'] for t in r.tables)} of {r.n_tables} tables computed, "
                   f"sum of task walls {tasks:6.2f} s", flush=True)
         a, b = res["warm", 1], res["warm", 2]
-        print(f"warm: speed-up 1 -> 2 workers {(a.wall_s - a.cluster_start_s) / (b.wall_s - b.cluster_start_s):.2f} "
+        speedup = (a.wall_s - a.cluster_start_s) / (b.wall_s - b.cluster_start_s)
+        print(f"warm: speed-up 1 -> 2 workers {speedup:.2f} "
               f"(cluster start excluded), {a.wall_s / b.wall_s:.2f} (included); target >= 1.7")
+        t_spin, ceiling = machine_ceiling(2)
+        print(f"machine ceiling: a {t_spin:.2f} s pure-Python loop in 2 processes at once: speed-up {ceiling:.2f}; "
+              f"the sweep reaches {speedup / ceiling:.0%} of it")
         t_ser = serial(tmp / "cache", tmp / "serial")
         w1 = res["warm", 1]
         print(f"serial in-process (no Dask, warm cache): {t_ser:.2f} s = {t_ser / n:.2f} s per point")

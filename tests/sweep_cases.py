@@ -201,3 +201,45 @@ def test_rerun_skips_points_already_done(runs):
             assert not r["reused"] and mtime > before[r["key"]]
     assert [r["summary"] for r in again.records if r["status"] == "ok"] == \
         [r["summary"] for r in res.records if r["status"] == "ok"]
+
+
+_POINT_RUN = """
+import json, sys
+from railcosim import sweep as sw
+rec = sw.run_point(json.loads(sys.argv[1]))
+print(rec["status"], rec["error"])
+"""
+
+
+def test_point_with_cached_tables_does_not_wait_for_their_locks(runs, tmp_path):
+    # A point whose tables are all in the cache must not take their locks: otherwise the FMU
+    # builds of concurrent points are serialised on the shared observation table (this made two
+    # workers only 1.3x faster than one). Reference: the point completes while this process holds
+    # every lock it could wait for; the 300 s timeout is 50x its run time.
+    import fcntl
+    import subprocess
+    import sys
+
+    from curvedrail import greens
+
+    cache = runs["base"] / "cache2"
+    r = next(r for r in runs[2].records if r["status"] == "ok")
+    case = sw.point_case(_case(), r["params"], {"dt_s": STEP, "duration_s": DURATION})
+    names = sorted(sw.table_specs(case))
+    assert all((cache / n).exists() for n in names)
+    point = {"index": 0, "key": r["key"], "params": r["params"], "case": case, "dir": str(tmp_path / "p"),
+             "tables": names}
+    handles = []
+    try:
+        for n in names:
+            fh = open(cache / f"{n}.lock", "w")
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            handles.append(fh)
+        env = dict(os.environ, CURVEDRAIL_CACHE=str(cache))
+        proc = subprocess.run([sys.executable, "-c", _POINT_RUN, json.dumps(point)], capture_output=True,
+                              text=True, env=env, timeout=300)
+    finally:
+        for fh in handles:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+            fh.close()
+    assert proc.returncode == 0 and proc.stdout.split()[0] == "ok", proc.stdout + proc.stderr

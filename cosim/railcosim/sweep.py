@@ -235,7 +235,7 @@ def table_specs(case: dict) -> dict:
 
 @contextlib.contextmanager
 def table_lock(cache: Path, name: str):
-    """Exclusive lock ``cache/<name>.lock`` while a table is computed or loaded (no-op without fcntl)."""
+    """Exclusive lock ``cache/<name>.lock`` while a table is computed (no-op without fcntl)."""
     cache = Path(cache)
     cache.mkdir(parents=True, exist_ok=True)
     try:
@@ -290,10 +290,14 @@ def run_point(point: dict, *tables) -> dict:
     t0 = time.perf_counter()
     try:
         case = point["case"]
-        names = sorted(point.get("tables", []))
-        with contextlib.ExitStack() as stack:   # the build loads the tables: hold their locks (sorted: no deadlock)
-            for name in names:
-                stack.enter_context(table_lock(greens.cache_dir(), name))
+        cache = greens.cache_dir()
+        # A table missing from the cache is computed by this build: hold its lock (sorted: no
+        # deadlock) so that no other point computes it too. Tables already there need no lock
+        # (they are written atomically), so that builds of different points run in parallel.
+        missing = sorted(n for n in point.get("tables", []) if not (cache / n).exists())
+        with contextlib.ExitStack() as stack:
+            for name in missing:
+                stack.enter_context(table_lock(cache, name))
             ensure_fmus(case, out / "fmus")
         res = run_simulation(case, out, progress=False, fmu_dir=out / "fmus")
         summary = {k: v for k, v in res.summary.items()}
