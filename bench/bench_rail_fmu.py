@@ -1,6 +1,7 @@
 """Benchmark: the rail FMU's doStep + setReal/getReal through fmpy's FMU2Slave, 24 wheels at a
 1e-4 s communication step (metro_r400), against the same loop on an empty pythonfmu FMU with
-the same variables (the FMI + pythonfmu overhead alone). Also the initialisation time of the
+the same variables and the same FMI plumbing (curvedrail_fmi.ModelSlave: lean get_real/set_real),
+i.e. the FMI + pythonfmu overhead alone. Also the initialisation time of the
 rail FMU with its shipped Green's function cache (target < 2 s).
 
 Run: PYTHONPATH=fmu_src:cosim python bench/bench_rail_fmu.py [n_steps]
@@ -17,14 +18,16 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 EMPTY = '''
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
+
+from curvedrail_fmi import ModelSlave
 
 N = {n}
 
 
-class EmptyRailBench(Fmi2Slave):
-    """Same variables as CurvedRailTrack's F, u, v, obs; no physics."""
+class EmptyRailBench(ModelSlave):
+    """Same variables as CurvedRailTrack's F, u, v, obs and the same FMI plumbing; no physics."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -56,7 +59,8 @@ def build_empty(n, out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     script = out_dir / "EmptyRailBench.py"
     script.write_text(textwrap.dedent(EMPTY.format(n=n)))
-    return Path(FmuBuilder.build_FMU(script, dest=out_dir))
+    plumbing = Path(__file__).resolve().parent.parent / "fmu_src" / "curvedrail_fmi.py"
+    return Path(FmuBuilder.build_FMU(script, dest=out_dir, project_files=[plumbing]))
 
 
 def open_slave(fmu: Path, name: str):
@@ -111,16 +115,24 @@ def main(n_steps=5000):
         init(empty)
         loop(rail, vr_r, n, h, 200, F0)          # warm up
         loop(empty, vr_e, n, h, 200, F0)
-        us_rail = 1e6 * loop(rail, vr_r, n, h, n_steps, F0)
-        us_empty = 1e6 * loop(empty, vr_e, n, h, n_steps, F0)
+        # alternate blocks of the two loops (the machine's speed drifts): median per block
+        blocks = 5
+        r, e = [], []
+        for _ in range(blocks):
+            r.append(1e6 * loop(rail, vr_r, n, h, n_steps // blocks, F0))
+            e.append(1e6 * loop(empty, vr_e, n, h, n_steps // blocks, F0))
+        us_rail, us_empty = float(np.median(r)), float(np.median(e))
+        ratios = sorted(a / b - 1.0 for a, b in zip(r, e))
         for s in (rail, empty):
             s.terminate()
             s.freeInstance()
-    print(f"per 1e-4 s step (setReal {n} + doStep + getReal {2 * n + 3}), {n_steps} steps:")
+    print(f"per 1e-4 s step (setReal {n} + doStep + getReal {2 * n + 3}), {n_steps} steps in {blocks} alternating blocks "
+          f"(medians):")
     print(f"  rail FMU   {us_rail:8.1f} us")
     print(f"  empty FMU  {us_empty:8.1f} us   (FMI + pythonfmu overhead)")
     print(f"  ratio rail/empty {us_rail / us_empty:.2f}; physics {us_rail - us_empty:.1f} us = "
           f"{(us_rail - us_empty) / us_empty:.2f} x the overhead (target <= 1); real-time factor {us_rail * 1e-6 / h:.2f}")
+    print(f"  physics / overhead per block: {', '.join(f'{x:.2f}' for x in ratios)}")
 
 
 if __name__ == "__main__":

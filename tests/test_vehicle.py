@@ -342,3 +342,38 @@ def test_contact_with_rail_interface_model_equals_secant_solution():
     F_a, F_b = np.array(F_a), np.array(F_b)
     assert np.ptp(F_b) > 1e3                    # the rail and the roughness do move the forces
     assert np.abs(F_a - F_b).max() < 0.1
+
+
+def test_compiled_substep_with_rail_equals_the_numpy_code():
+    # ContactIntegrator.substep_with_rail runs a numba kernel (curvedrail._jit_vehicle) when numba
+    # is installed. Reference: the numpy implementation of the same algorithm
+    # (_substep_with_rail_numpy), on the six-car train with rough wheels and a rail swinging
+    # 40 µm at 90 Hz. Only the order of the sums differs, so states agree to round-off: the
+    # forces within 1e-6 N of 70 kN (1e-11 relative; measured 6e-9 N) over 400 steps, and the
+    # Newton iterations exactly.
+    pytest.importorskip("numba")
+    from curvedrail import _jit
+    from curvedrail.train_model import TrainModel, metro_defaults as train_defaults
+
+    assert _jit.kernels("_jit_vehicle") is not None, _jit.reason_unavailable
+    p = train_defaults()
+    p.update({"roughness.type": 1, "roughness.seed": 3})
+    jit, ref = TrainModel(p, 6), TrainModel(p, 6)
+    jit.initialize(1e-3)
+    ref.initialize(1e-3)
+    ref.integrator.use_jit = False
+    jit.integrator._substep_with_rail_numpy = None   # the kernel must do every substep
+    n, h = jit.n_wheels, 1e-4
+    C = np.full(n, 2e-10)
+    u_a = u_b = np.full(n, 1e-3 + 2e-10 * 7e4)
+    F_a, F_b = [], []
+    for k in range(400):
+        uf = 1e-3 + 40e-6 * np.sin(2 * np.pi * 90.0 * (k + 1) * h + np.arange(n))
+        F_a.append(jit.step_interface(h, u_a, uf, C).copy())
+        F_b.append(ref.step_interface(h, u_b, uf, C).copy())
+        u_a, u_b = uf + C * jit.F_mean, uf + C * ref.F_mean
+    F_a, F_b = np.array(F_a), np.array(F_b)
+    assert np.ptp(F_b) > 1e3                    # the rail and the roughness do move the forces
+    assert np.abs(F_a - F_b).max() < 1e-6
+    assert jit.integrator.newton_iterations == ref.integrator.newton_iterations > 0
+    np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())

@@ -228,6 +228,8 @@ class TrainModel:
 
     def _wheels(self, name, a) -> np.ndarray:
         a = np.asarray(a, float)
+        if a.shape == (self.n_wheels,) and math.isfinite(a.sum()):    # the usual case, checked cheaply
+            return a
         if a.ndim == 0:
             a = np.full(self.n_wheels, float(a))
         if a.shape != (self.n_wheels,):

@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from . import _jit
 from ._validate import ParameterError, finite_array, nonnegative, positive
 from .contact import HertzContact, hertz_force, hertz_stiffness
 
@@ -367,6 +368,8 @@ class ContactIntegrator:
         self._work = np.zeros(2 * n + 4 * nw)
         self.refine_factor = 8      # substep refinement where a wheel is out of contact
         self.refine_depth = 2       # levels of refinement (h_max / 64 at contact transitions)
+        self.use_jit = True         # substep_with_rail through the compiled kernel if numba is there
+        _jit.kernels("_jit_vehicle")   # loaded (compiled once per machine) here, not in a first step
 
     # ---- discretisation --------------------------------------------------------------
     def _disc(self, tau: float):
@@ -449,9 +452,37 @@ class ContactIntegrator:
         polynomial as :meth:`_substep`, with the rail's compliance in the end-point Newton
         iteration (diagonal Jacobian; the wheels couple only through the vehicle, weakly
         within one substep). Returns False, leaving the state unchanged, if a wheel is out of
-        contact at either end (the caller then takes the general path)."""
+        contact at either end (the caller then takes the general path). Runs the compiled kernel
+        (curvedrail._jit_vehicle) when numba is there, else the numpy code (the same arithmetic)."""
         if self.contact_lost.any():
             return False
+        big, c, Gg1, D, dD = self._disc(tau)
+        wd, n2, nw = self.wheel_dofs, 2 * self.n, self.nw
+        if getattr(self, "_rail_rows", (None,))[0] is not big:     # wheel rows of the discretisation
+            big_w = np.ascontiguousarray(big[wd])
+            Be = big_w[:, n2 + 3 * nw:] + np.eye(nw)          # d(delta*)/d e1 through the e1 input ...
+            Bt = np.ascontiguousarray(big_w[:, n2 + 2 * nw:n2 + 3 * nw])   # ... and through tg0 (times kap)
+            self._rail_rows = (big, big_w, c[wd].copy(), Be, Bt, np.diag(Be).copy(), np.diag(Bt).copy(),
+                               np.eye(nw) + D * self.k0)   # I + D diag(k0)
+        if self.use_jit and (jit := _jit.kernels("_jit_vehicle")) is not None:
+            _, big_w, c_w, Be, Bt, dBe, dBt, Mk = self._rail_rows
+            x1, F1 = np.empty(n2), np.empty(nw)
+            it = jit.substep_with_rail(tau, self.x, self.F, np.asarray(e0, float), np.asarray(r1, float),
+                                       np.asarray(u_free, float), np.asarray(C, float), wd, self._iG, self._c15,
+                                       self.k0, big, c, Gg1, D, dD, big_w, c_w, Be, Bt, dBe, dBt, Mk,
+                                       self.newton_tol_m ** 2, self._work, x1, F1)
+            if it < 0:
+                return False
+            self.newton_iterations += it
+            self.x, self.F = x1, F1
+            self.contact_lost = np.zeros(nw, bool)
+            self.contact_lost_in_step = np.zeros(nw, bool)
+            self.t += tau
+            return True
+        return self._substep_with_rail_numpy(tau, e0, r1, u_free, C)
+
+    def _substep_with_rail_numpy(self, tau, e0, r1, u_free, C) -> bool:
+        """:meth:`substep_with_rail` in numpy (the reference of the compiled kernel)."""
         big, c, Gg1, D, dD = self._disc(tau)
         wd, iG, c15, k0, n2, nw = self.wheel_dofs, self._iG, self._c15, self.k0, 2 * self.n, self.nw
         x0, F0 = self.x, self.F
@@ -468,12 +499,6 @@ class ContactIntegrator:
         w[n2 + nw:n2 + 2 * nw] = g0
         w[n2 + 2 * nw:n2 + 3 * nw] = kap * (tau * x0[self._wv] - e0)
         w[n2 + 3 * nw:] = 0.0
-        if getattr(self, "_rail_rows", (None,))[0] is not big:     # wheel rows of the discretisation
-            big_w = np.ascontiguousarray(big[wd])
-            Be = big_w[:, n2 + 3 * nw:] + np.eye(nw)          # d(delta*)/d e1 through the e1 input ...
-            Bt = np.ascontiguousarray(big_w[:, n2 + 2 * nw:n2 + 3 * nw])   # ... and through tg0 (times kap)
-            self._rail_rows = (big, big_w, c[wd].copy(), Be, Bt, np.diag(Be).copy(), np.diag(Bt).copy(),
-                               np.eye(nw) + D * k0)   # I + D diag(k0)
         _, big_w, c_w, Be, Bt, dBe, dBt, _ = self._rail_rows
         xa = big_w @ w + c_w                                  # wheel rows at e1 = 0
         Lw = Be + Bt * kap                                    # delta* = xa + Lw e1

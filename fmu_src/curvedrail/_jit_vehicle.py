@@ -1,0 +1,120 @@
+"""Compiled (numba) kernel of ContactIntegrator.substep_with_rail; see curvedrail._jit.
+
+Self-contained on purpose (math, numpy, numba only): curvedrail._jit imports it from a copy in
+the user cache named by its content, so that numba's on-disk cache survives across processes
+and FMU extractions. The numpy implementation in curvedrail.vehicle is the reference: the
+arithmetic is the same, only the order of the sums differs (tests/test_vehicle.py compares them).
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def substep_with_rail(tau, x0, F0, e0, r1, u_free, C, wd, iG, c15, k0, big, c, Gg1, D, dD,
+                      big_w, c_w, Be, Bt, dBe, dBt, Mk, tol2, w, x_out, F_out):
+    """One substep against the rail's interface model (the algorithm of
+    ContactIntegrator.substep_with_rail, written out per wheel). Writes the new state into
+    x_out and the end forces into F_out and returns the Newton corrections made, or -1 if the
+    iteration failed or a wheel is out of contact at the end (the outputs are then garbage and
+    the caller keeps its state). ``w``: work vector of length 2n + 4 nw."""
+    n2 = x0.shape[0]
+    nw = F0.shape[0]
+    n = n2 // 2
+    g0 = np.empty(nw)
+    kap = np.empty(nw)
+    a = np.empty(nw)
+    b = np.empty(nw)
+    F1 = np.empty(nw)
+    for i in range(nw):
+        d0 = x0[wd[i]] + e0[i]
+        dp0 = max(d0, 0.0) * iG[i]
+        s0 = math.sqrt(dp0)
+        g0[i] = dp0 * s0 - k0[i] * d0
+        kap[i] = c15[i] * s0 - k0[i]
+        a[i] = r1[i] - u_free[i] - 0.5 * C[i] * F0[i]
+        b[i] = 0.5 * C[i]
+        rate = c15[i] * s0
+        F1[i] = (F0[i] + rate * (tau * x0[n + wd[i]] + a[i] - e0[i])) / (1.0 + rate * b[i])
+    for j in range(n2):
+        w[j] = x0[j]
+    for i in range(nw):
+        w[n2 + i] = e0[i]
+        w[n2 + nw + i] = g0[i]
+        w[n2 + 2 * nw + i] = kap[i] * (tau * x0[n + wd[i]] - e0[i])
+        w[n2 + 3 * nw + i] = 0.0
+    xa = np.dot(big_w, w) + c_w
+    # delta* = xa + Lw e1, Lw = Be + Bt diag(kap); predictor with Lt = Lw + D diag(kap)
+    e_pred = np.empty(nw)
+    q0 = np.empty(nw)
+    for j in range(nw):
+        e_pred[j] = a[j] - b[j] * F1[j]
+        q0[j] = g0[j] + w[n2 + 2 * nw + j]
+    delta = np.empty(nw)
+    rhs = np.empty(nw)
+    M2 = np.empty((nw, nw))
+    jm = np.empty(nw)
+    jf = np.empty(nw)
+    for i in range(nw):
+        acc_d = xa[i]
+        acc_r = xa[i]
+        for j in range(nw):
+            lw = Be[i, j] + Bt[i, j] * kap[j]
+            acc_d += (lw + D[i, j] * kap[j]) * e_pred[j] + D[i, j] * q0[j]
+            acc_r += lw * a[j]
+            M2[i, j] = lw * b[j] - D[i, j]
+        delta[i] = acc_d
+        rhs[i] = acc_r
+        jm[i] = Mk[i, i]
+        jf[i] = ((dBe[i] + dBt[i] * kap[i]) * b[i] - dD[i]) * c15[i]
+    F = F_out
+    s = np.empty(nw)
+    phi = np.empty(nw)
+    it = 0
+    converged = False
+    while it < 50:
+        for i in range(nw):
+            dp = max(delta[i], 0.0) * iG[i]
+            s[i] = math.sqrt(dp)
+            F[i] = dp * s[i]
+        norm2 = 0.0
+        for i in range(nw):
+            acc = -rhs[i]
+            for j in range(nw):
+                acc += Mk[i, j] * delta[j] + M2[i, j] * F[j]
+            phi[i] = acc
+            norm2 += acc * acc
+        if norm2 <= tol2:
+            converged = True
+            break
+        for i in range(nw):
+            delta[i] -= phi[i] / (jm[i] + jf[i] * s[i])
+        it += 1
+    if not converged:
+        return -1
+    for i in range(nw):
+        if delta[i] <= 0.0:
+            return -1
+    g = np.empty(nw)
+    for i in range(nw):
+        e1 = a[i] - b[i] * F[i]
+        g[i] = F[i] - k0[i] * delta[i]
+        w[n2 + 2 * nw + i] = kap[i] * (tau * x0[n + wd[i]] + e1 - e0[i])
+        w[n2 + 3 * nw + i] = e1
+    x_out[:] = np.dot(big, w) + np.dot(Gg1, g) + c
+    return it
+
+
+def warm_up():
+    """Compile substep_with_rail for the argument types of ContactIntegrator (float64 C arrays,
+    int64 wheel DOFs) on a one-wheel system, so that the first real substep does not wait."""
+    one = np.ones(1)
+    sq = np.ones((1, 1))
+    n2, nw = 2, 1
+    wd = np.zeros(1, np.int64)
+    big = np.zeros((n2, n2 + 4 * nw))
+    substep_with_rail(1e-4, np.array([1e-4, 0.0]), 1e4 * one, 0.0 * one, 0.0 * one, 0.0 * one, 1e-10 * one, wd,
+                      1e-3 * one, 1e-3 * one, 1e8 * one, big, np.zeros(n2), np.zeros((n2, nw)), 0.0 * sq,
+                      0.0 * one, np.zeros((nw, n2 + 4 * nw)), 0.0 * one, 1.0 * sq, 0.0 * sq, one.copy(), 0.0 * one,
+                      1.0 * sq, 1e-30, np.zeros(n2 + 4 * nw), np.zeros(n2), np.zeros(nw))
