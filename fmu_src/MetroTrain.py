@@ -28,6 +28,7 @@ from pathlib import Path
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial
 
+from curvedrail import _jit
 from curvedrail._validate import ParameterError
 from curvedrail.train_model import TRAIN_PARAMETERS, TrainModel, metro_defaults
 from curvedrail_fmi import ModelSlave
@@ -136,6 +137,9 @@ class MetroTrain(ModelSlave):
             self.log_error(f"invalid parameter: {exc}")
             raise
         self._publish()
+        kernel = _jit.kernels("_jit_vehicle")
+        self.log_info("contact substeps against the rail's interface model: " + (
+            f"compiled kernel ({kernel.__file__})" if kernel is not None else f"numpy ({_jit.reason_unavailable})"))
 
     def do_step(self, current_time, step_size):
         try:

@@ -6,6 +6,7 @@ FMU with the same variable names can take the place of ours.
 from __future__ import annotations
 
 from ctypes import POINTER
+from time import perf_counter as _perf_counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +51,7 @@ class Slave:
     log: list = field(default_factory=list)
     time: float = 0.0
     _arrays: dict = field(default_factory=dict)
+    io_wall_s: float = 0.0      # wall time in getReal/setReal of this FMU through get_real/set_real
 
     @classmethod
     def load(cls, name: str, path: Path, unzip_dir: str | None = None) -> "Slave":
@@ -133,14 +135,19 @@ class Slave:
         return b
 
     def get_real(self, refs) -> np.ndarray:
+        t0 = _perf_counter()
         vr, n, buf, ptr = self._buffers(refs)
         self.call("fmi2GetReal", self.fmu.fmi2GetReal, self.fmu.component, vr, n, ptr)
-        return buf.copy()
+        out = buf.copy()
+        self.io_wall_s += _perf_counter() - t0
+        return out
 
     def set_real(self, refs, values):
+        t0 = _perf_counter()
         vr, n, buf, ptr = self._buffers(refs)
         buf[:] = values
         self.call("fmi2SetReal", self.fmu.fmi2SetReal, self.fmu.component, vr, n, ptr)
+        self.io_wall_s += _perf_counter() - t0
 
     def do_step(self, t: float, h: float):
         self.time = t

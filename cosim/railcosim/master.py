@@ -85,6 +85,7 @@ class RunReport:
     error: str | None = None
     failed_fmu: str | None = None
     failed_time: float | None = None
+    init_wall_s: float = 0.0        # of wall_s: instantiation and initialisation of the FMUs
 
 
 class Master:
@@ -195,8 +196,12 @@ class Master:
         wall0 = _time.perf_counter()
         done, iters = 0, 0
         bar = None
+        t_init = 0.0
         try:
             self.initialize(self.t, t_end)
+            t_init = _time.perf_counter() - wall0
+            for s in self.slaves.values():      # exchange during initialisation is part of t_init
+                s.io_wall_init_s = s.io_wall_s
             recorder.attach(self.slaves)
             recorder.record(self.t)
             if progress:
@@ -209,14 +214,15 @@ class Master:
                     recorder.record(self.t)
                 if bar is not None and done % 500 == 0:
                     bar.update(500)
-            return RunReport(self.t, done, _time.perf_counter() - wall0, dict(self.step_wall), iters)
+            return RunReport(self.t, done, _time.perf_counter() - wall0, dict(self.step_wall), iters,
+                             init_wall_s=t_init)
         except FMUError as exc:
             return RunReport(self.t, done, _time.perf_counter() - wall0, dict(self.step_wall), iters,
-                             error=str(exc), failed_fmu=exc.fmu, failed_time=exc.time)
+                             error=str(exc), failed_fmu=exc.fmu, failed_time=exc.time, init_wall_s=t_init)
         except (Exception, KeyboardInterrupt) as exc:   # results so far are kept by the caller
             what = "interrupted by the user" if isinstance(exc, KeyboardInterrupt) else f"master error: {exc!r}"
             return RunReport(self.t, done, _time.perf_counter() - wall0, dict(self.step_wall), iters,
-                             error=f"{what} at t = {self.t:.9g} s", failed_time=self.t)
+                             error=f"{what} at t = {self.t:.9g} s", failed_time=self.t, init_wall_s=t_init)
         finally:
             if bar is not None:
                 bar.close()

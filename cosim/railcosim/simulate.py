@@ -38,7 +38,8 @@ class SimulationResult:
             lines.append(f"STOPPED EARLY: {self.report.error}")
         lines += [
             f"simulated {s['t_end_s']:.3f} s in {s['wall_s']:.1f} s wall (real-time factor {s['real_time_factor']:.2f}), "
-            f"{s['algorithm']} at {s['step_s']:g} s",
+            f"{s['algorithm']} at {s['step_s']:g} s; wall time: "
+            + ", ".join(f"{k} {v:.1f} s" for k, v in s.get("wall_split_s", {}).items()),
             f"rail acceleration at the observation point: peak {s['a_peak_m_per_s2']:.3g} m/s², "
             f"rms {s['a_rms_m_per_s2']:.3g} m/s² ({s['a_level_dB']:.1f} dB re 1e-6 m/s², pass-by window)",
             "dominant 1/3-octave bands: " + ", ".join(f"{lab} Hz ({lev:.1f} dB)" for lab, _, lev in s["dominant_bands"]),
@@ -62,6 +63,19 @@ def _stamp(case: dict) -> str:
     for src in sources:
         h.update(src.read_bytes())
     return h.hexdigest()[:16]
+
+
+def wall_split(wall: float, report, master) -> dict[str, float]:
+    """Where the wall time of a run went (s): the FMUs' instantiation and initialisation, each
+    FMU's doStep (its physics and the pythonfmu glue of the call), each FMU's getReal/setReal
+    after initialisation (the master's exchange and recording), and the master's own stepping
+    and recording bookkeeping (the rest)."""
+    out = {"initialisation": float(report.init_wall_s)}
+    out.update({f"{n}.doStep": float(t) for n, t in report.step_wall_s.items()})
+    out.update({f"{n}.getReal/setReal": float(s.io_wall_s - getattr(s, "io_wall_init_s", 0.0))
+                for n, s in master.slaves.items()})
+    out["master (rest)"] = float(wall - sum(out.values()))
+    return out
 
 
 def ensure_fmus(case: dict, fmu_dir: Path) -> dict[str, Path]:
@@ -201,7 +215,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     summary = summarize(cols, case, h * every)
     summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
                     "algorithm": algorithm, "step_s": h, "interface_model": use_interface,
-                    "fmu_wall_s": report.step_wall_s})
+                    "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)})
     from .spectra import band_levels
     bands = summary.pop("_bands")
     if bands is not None:

@@ -1,0 +1,41 @@
+"""Benchmark: the main job (the metro pass-by demo, `curvedrail demo`) as a real-time factor,
+with the wall time split into the rail FMU's doStep, the vehicle FMU's doStep, the FMI exchange
+(getReal/setReal of each FMU: the master's coupling and recording traffic) and the master
+itself (initialisation, bookkeeping: the rest). The split is the one results.json records as
+summary.wall_split_s for every run.
+
+Run: PYTHONPATH=fmu_src:cosim python bench/bench_demo.py [duration_s]   (default: the whole demo,
+9.51 s simulated, about 1 min; FMUs built into a temporary folder, Green's functions cached)
+Target (issue 6): real-time factor <= 1.
+"""
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from railcosim import cases
+from railcosim.simulate import run_simulation
+
+
+def main(duration=None):
+    case = cases.load_case("metro_r400")
+    with tempfile.TemporaryDirectory(prefix="bench_demo_") as tmp:
+        t0 = time.perf_counter()
+        res = run_simulation(case, Path(tmp) / "demo", duration=duration, progress=False)
+        total = time.perf_counter() - t0
+        log = (Path(tmp) / "demo" / "fmu_log.txt").read_text()
+    s = res.summary
+    T, wall, steps = s["t_end_s"], s["wall_s"], res.report.steps
+    print(f"metro pass-by: {T:.3f} s simulated, {steps} steps of {s['step_s']:g} s, {s['algorithm']}"
+          f"{' + interface model' if s['interface_model'] else ''}")
+    print(f"co-simulation wall {wall:.1f} s: real-time factor {wall / T:.2f} (target <= 1); "
+          f"with FMU builds, results and plots {total:.1f} s")
+    for k, v in s["wall_split_s"].items():
+        print(f"  {k:28s} {v:7.2f} s  {v / T:5.2f} x real time  {1e6 * v / max(steps, 1):7.1f} us per step")
+    for line in log.splitlines():
+        if "engine:" in line or "contact substeps" in line:
+            print("  " + line.split("] ", 1)[-1][:160])
+
+
+if __name__ == "__main__":
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else None)
