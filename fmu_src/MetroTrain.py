@@ -137,14 +137,18 @@ class MetroTrain(ModelSlave):
             self.log_error(f"invalid parameter: {exc}")
             raise
         self._publish()
-        kernel = _jit.kernels("_jit_vehicle")
-        self.log_info("contact substeps against the rail's interface model: " + (
-            f"compiled kernel ({kernel.__file__})" if kernel is not None else f"numpy ({_jit.reason_unavailable})"))
+        self._kernel_logged = False
 
     def do_step(self, current_time, step_size):
         try:
             if all(c > 0.0 for c in self._C):   # the rail's interface model is connected: implicit contact
                 self.model.step_interface(step_size, self._u, self._u_free, self._C)
+                if not self._kernel_logged and step_size <= self.model.h_max * (1 + 1e-9):
+                    self._kernel_logged = True   # the kernel is loaded (compiled once per machine) by the first such step
+                    kernel = _jit.kernels("_jit_vehicle")
+                    self.log_info("contact substeps against the rail's interface model: " + (
+                        f"compiled kernel ({kernel.__file__})" if kernel is not None
+                        else f"numpy ({_jit.reason_unavailable})"))
             else:
                 self.model.step(step_size, self._u, self._v)
         except (ParameterError, RuntimeError) as exc:

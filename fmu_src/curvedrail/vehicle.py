@@ -369,7 +369,6 @@ class ContactIntegrator:
         self.refine_factor = 8      # substep refinement where a wheel is out of contact
         self.refine_depth = 2       # levels of refinement (h_max / 64 at contact transitions)
         self.use_jit = True         # substep_with_rail through the compiled kernel if numba is there
-        _jit.kernels("_jit_vehicle")   # loaded (compiled once per machine) here, not in a first step
 
     # ---- discretisation --------------------------------------------------------------
     def _disc(self, tau: float):
