@@ -1,6 +1,7 @@
 """Benchmark: the rail FMU's doStep + setReal/getReal through fmpy's FMU2Slave, 24 wheels at a
 1e-4 s communication step (metro_r400), against the same loop on an empty pythonfmu FMU with
-the same variables and the same FMI plumbing (curvedrail_fmi.ModelSlave: lean get_real/set_real),
+the same variables and the same FMI plumbing (curvedrail_fmi.ModelSlave: list-backed variables,
+get_real/set_real by precomputed plans),
 i.e. the FMI + pythonfmu overhead alone. Also the initialisation time of the
 rail FMU with its shipped Green's function cache (target < 2 s).
 
@@ -38,15 +39,15 @@ class EmptyRailBench(ModelSlave):
         for i in range(N):
             self.register_variable(Real(f"F[{{i + 1}}]", causality=Fmi2Causality.input,
                                         variability=Fmi2Variability.continuous,
-                                        getter=(lambda i=i: self._F[i]), setter=(lambda x, i=i: self._F.__setitem__(i, x))))
+                                        getter=self._get(self._F, i), setter=self._set(self._F, i)))
         for name, lst in (("u", self._u), ("v", self._v)):
             for i in range(N):
                 self.register_variable(Real(f"{{name}}[{{i + 1}}]", causality=Fmi2Causality.output,
                                             variability=Fmi2Variability.continuous, initial=Fmi2Initial.exact,
-                                            getter=(lambda i=i, lst=lst: lst[i])))
+                                            getter=self._get(lst, i)))
         for k, name in enumerate(("obs.u", "obs.v", "obs.a")):
             self.register_variable(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.exact, getter=(lambda k=k: self._obs[k])))
+                                        initial=Fmi2Initial.exact, getter=self._get(self._obs, k)))
 
     def do_step(self, current_time, step_size):
         return True

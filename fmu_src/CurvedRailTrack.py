@@ -135,10 +135,7 @@ class CurvedRailTrack(ModelSlave):
         self._interface_of = None
 
     def _get_interface(self, lst, i):
-        def getter():
-            self._interface()
-            return lst[i]
-        return getter
+        return self._get_before(self._interface, lst, i)
 
     def _get_fmu_state(self):
         self._interface()                     # a saved state holds u_free, C computed

@@ -9,6 +9,7 @@ The module name is unique on purpose: every Python FMU in a process shares one i
 """
 import ctypes
 import functools
+import os
 import pickle
 
 from pythonfmu import Fmi2Slave, Real
@@ -66,38 +67,107 @@ class ModelSlave(Fmi2Slave):
             if not getattr(method, "guarded", False):
                 setattr(cls, name, _guarded(method))
 
+    # A master exchanges the same lists of value references every step. For a list whose
+    # variables all live in plain lists (getters from _get/_get_before, setters from _set), a plan
+    # of (list, index) pairs is made once; a call is then one list comprehension, not one Python
+    # getter call per value.
+    _MAX_PLANS = 64
+
     def get_real(self, vrs):
         """pythonfmu's get_real without its per-variable type checks (getters looked up once)."""
+        key = tuple(vrs)
         try:
-            g = self._real_getters
+            plan = self._get_plans[key]
         except AttributeError:
-            g = self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
-        try:
-            return [float(g[vr]()) for vr in vrs]
-        except KeyError as exc:
-            raise TypeError(f"Variable with valueReference={exc.args[0]} is not of type Real!") from None
+            self._get_plans, plan = {}, None
+        except KeyError:
+            plan = None
+        if plan is None:
+            plan = self._plan(key, self._real_getter, "source")
+        if plan:
+            hooks, pairs = plan
+            for hook in hooks:
+                hook()
+            return [lst[i] for lst, i in pairs]
+        g = self._real_getters                     # made by _plan
+        return [float(g[vr]()) for vr in vrs]
 
     def set_real(self, vrs, values):
         """pythonfmu's set_real without its per-variable type checks (setters looked up once)."""
+        key = tuple(vrs)
+        try:
+            plan = self._set_plans[key]
+        except AttributeError:
+            self._set_plans, plan = {}, None
+        except KeyError:
+            plan = None
+        if plan is None:
+            plan = self._plan(key, self._real_setter, "target")
+        if plan:
+            for (lst, i), value in zip(plan[1], values):
+                lst[i] = float(value)
+            return
+        s = self._real_setters                     # made by _plan
+        for vr, value in zip(vrs, values):
+            s[vr](value)
+
+    def _real_getter(self, vr):
+        try:
+            g = self._real_getters
+        except AttributeError:
+            g = self._real_getters = {r: v.getter for r, v in self.vars.items() if isinstance(v, Real)}
+        try:
+            return g[vr]
+        except KeyError:
+            raise TypeError(f"Variable with valueReference={vr} is not of type Real!") from None
+
+    def _real_setter(self, vr):
         try:
             s = self._real_setters
         except AttributeError:
-            s = self._real_setters = {vr: v.setter for vr, v in self.vars.items()
+            s = self._real_setters = {r: v.setter for r, v in self.vars.items()
                                       if isinstance(v, Real) and v.setter is not None}
         try:
-            for vr, value in zip(vrs, values):
-                s[vr](value)
-        except KeyError as exc:
-            raise TypeError(f"Variable with valueReference={exc.args[0]} is not a settable Real!") from None
+            return s[vr]
+        except KeyError:
+            raise TypeError(f"Variable with valueReference={vr} is not a settable Real!") from None
+
+    def _plan(self, key, lookup, attr):
+        """(hooks, [(list, index)]) for these value references, or () if one is not list-backed."""
+        plans = self._get_plans if attr == "source" else self._set_plans
+        fns = [lookup(vr) for vr in key]           # raises TypeError for a non-Real reference
+        use = os.environ.get("CURVEDRAIL_FMI_PLANS", "1") != "0"   # 0: one getter call per value (tests)
+        if use and all(hasattr(f, attr) for f in fns):
+            hooks = list(dict.fromkeys(f.before for f in fns if getattr(f, "before", None) is not None))
+            plan = (hooks, [getattr(f, attr) for f in fns])
+        else:
+            plan = ()
+        if len(plans) >= self._MAX_PLANS:
+            plans.clear()
+        plans[key] = plan
+        return plan
 
     @staticmethod
     def _get(lst, i):
-        return lambda: lst[i]
+        def getter():
+            return lst[i]
+        getter.source = (lst, i)
+        return getter
+
+    @staticmethod
+    def _get_before(hook, lst, i):
+        """Getter of lst[i] that first calls ``hook`` (once per get_real call in a plan)."""
+        def getter():
+            hook()
+            return lst[i]
+        getter.source, getter.before = (lst, i), hook
+        return getter
 
     @staticmethod
     def _set(lst, i):
         def setter(value):
             lst[i] = float(value)
+        setter.target = (lst, i)
         return setter
 
     def log_error(self, msg):

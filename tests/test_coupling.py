@@ -95,6 +95,25 @@ def test_default_coupling_matches_monolithic(tmp_path):
     assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
+def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, monkeypatch):
+    # The master reads each FMU's coupling and recorded outputs with one getReal per change of
+    # that FMU (Slave.group_reads), and the FMUs answer from precomputed (list, index) plans
+    # (curvedrail_fmi.ModelSlave). Reference: the same run with one getReal per connection and
+    # per recorded group, and every value through its own getter (the plans disabled). Same
+    # FMUs, same arithmetic: results.csv must be identical, bit for bit.
+    from railcosim.fmi import Slave
+
+    case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.03)
+    run_simulation(case, tmp_path / "grouped", progress=False)
+    monkeypatch.setattr(Slave, "group_reads", lambda self, ref_lists: None)
+    monkeypatch.setenv("CURVEDRAIL_FMI_PLANS", "0")
+    run_simulation(case, tmp_path / "single", progress=False)
+    a = (tmp_path / "grouped" / "results.csv").read_text()
+    b = (tmp_path / "single" / "results.csv").read_text()
+    assert len(a.splitlines()) == int(round(0.03 / 1e-4)) + 2
+    assert a == b
+
+
 def test_failure_mid_run_leaves_readable_partial_result(tmp_path):
     # Injected failure: the vehicle's roughness file (a valid file: finite values; a NaN is
     # rejected at initialisation, see curvedrail.roughness.RoughnessProfile) holds an impossible

@@ -52,6 +52,8 @@ class Slave:
     time: float = 0.0
     _arrays: dict = field(default_factory=dict)
     io_wall_s: float = 0.0      # wall time in getReal/setReal of this FMU through get_real/set_real
+    _group_index: dict = field(default_factory=dict)     # see group_reads
+    _group_values: np.ndarray = None
 
     @classmethod
     def load(cls, name: str, path: Path, unzip_dir: str | None = None) -> "Slave":
@@ -96,7 +98,10 @@ class Slave:
         return self
 
     def call(self, what: str, fn, *args):
-        """Run an FMI call; an exception becomes FMUError with this FMU's log."""
+        """Run an FMI call; an exception becomes FMUError with this FMU's log. Any call but
+        fmi2GetReal may change the outputs: the grouped read (see group_reads) is then stale."""
+        if what != "fmi2GetReal":
+            self._group_values = None
         try:
             return fn(*args)
         except Exception as exc:  # fmpy raises FMICallException with the status
@@ -134,13 +139,37 @@ class Slave:
             self._arrays[key] = b
         return b
 
+    def group_reads(self, ref_lists):
+        """Declare the lists of value references the master reads from this FMU. Between two calls
+        that may change the FMU (doStep, setReal, setFMUstate, ...) they are then served by one
+        fmi2GetReal of their union: one pythonfmu call costs some 10-20 µs whatever its length."""
+        union, pos = [], {}
+        for refs in ref_lists:
+            for r in np.asarray(refs, dtype=np.uint32).tolist():
+                if r not in pos:
+                    pos[r] = len(union)
+                    union.append(r)
+        self._group = np.array(union, dtype=np.uint32)
+        self._group_index = {np.asarray(refs, dtype=np.uint32).tobytes(): np.array([pos[r] for r in
+                             np.asarray(refs, dtype=np.uint32).tolist()], dtype=np.intp) for refs in ref_lists}
+        self._group_values = None
+
     def get_real(self, refs) -> np.ndarray:
         t0 = _perf_counter()
-        vr, n, buf, ptr = self._buffers(refs)
-        self.call("fmi2GetReal", self.fmu.fmi2GetReal, self.fmu.component, vr, n, ptr)
-        out = buf.copy()
+        idx = self._group_index.get(refs.tobytes()) if self._group_index and isinstance(refs, np.ndarray) else None
+        if idx is not None:
+            if self._group_values is None:
+                self._group_values = self._read(self._group)
+            out = self._group_values[idx]
+        else:
+            out = self._read(refs)
         self.io_wall_s += _perf_counter() - t0
         return out
+
+    def _read(self, refs) -> np.ndarray:
+        vr, n, buf, ptr = self._buffers(refs)
+        self.call("fmi2GetReal", self.fmu.fmi2GetReal, self.fmu.component, vr, n, ptr)
+        return buf.copy()
 
     def set_real(self, refs, values):
         t0 = _perf_counter()

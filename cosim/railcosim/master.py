@@ -144,6 +144,17 @@ class Master:
             s = self.slaves[name]
             s.call("fmi2ExitInitializationMode", s.fmu.exitInitializationMode)
 
+    def _group_reads(self, recorder: Recorder):
+        """Each slave serves the master's reads (coupling and recording) from one getReal per change."""
+        reads = {name: [] for name in self.slaves}
+        for plans in self._plans.values():
+            for src, src_refs, _ in plans:
+                reads[src.name].append(src_refs)
+        for s, refs, _ in getattr(recorder, "_plan", []):
+            reads[s.name].append(refs)
+        for name, ref_lists in reads.items():
+            self.slaves[name].group_reads(ref_lists)
+
     def _inputs_snapshot(self) -> np.ndarray:
         vals = [src.get_real(refs) for name in self.order for src, refs, _ in self._plans[name]]
         return np.concatenate(vals) if vals else np.zeros(0)
@@ -203,6 +214,7 @@ class Master:
             for s in self.slaves.values():      # exchange during initialisation is part of t_init
                 s.io_wall_init_s = s.io_wall_s
             recorder.attach(self.slaves)
+            self._group_reads(recorder)
             recorder.record(self.t)
             if progress:
                 from tqdm import tqdm
