@@ -377,3 +377,24 @@ def test_compiled_substep_with_rail_equals_the_numpy_code():
     assert np.abs(F_a - F_b).max() < 1e-6
     assert jit.integrator.newton_iterations == ref.integrator.newton_iterations > 0
     np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())
+
+
+def test_car_accelerations_equal_the_full_evaluation():
+    # TrainModel.car_accelerations evaluates only the carbody and bogie rows of
+    # (f - K q - C v)/m. Reference: ContactIntegrator.accelerations (every DOF, with the contact
+    # forces) picked at the carbody and bogie DOFs, on a rough-wheel run of two cars. Same
+    # equations, sums in another order: equal within 1e-9 of the largest value.
+    from curvedrail.train_model import TrainModel, metro_defaults as train_defaults
+
+    p = train_defaults()
+    p.update({"roughness.type": 1, "roughness.seed": 2})
+    m = TrainModel(p, 2)
+    m.initialize(0.0)
+    for _ in range(200):
+        m.step(1e-4, np.zeros(m.n_wheels))
+    itg = m.integrator
+    full = itg.accelerations()
+    ref = np.hstack([full[itg._cb].reshape(-1, 2), full[itg._bg].reshape(-1, 4)])
+    got = m.car_accelerations()
+    assert got.shape == (2, 6) and np.abs(ref).max() > 1e-3     # the roughness does shake the bodies
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.abs(ref).max())

@@ -339,9 +339,14 @@ class TrainModel:
         """Per car (rows): carbody bounce, pitch, front bogie bounce, pitch, rear bogie bounce,
         pitch (m/s², rad/s²), from one evaluation of the accelerations."""
         itg = self.integrator
-        if not hasattr(self, "_car_idx"):
-            self._car_idx = np.hstack([itg._cb.reshape(-1, 2), itg._bg.reshape(-1, 4)])
-        return itg.accelerations()[self._car_idx]
+        if getattr(self, "_car_rows", (None,))[0] is not itg:
+            # only these rows of (f - K q - C v)/m: no wheel DOF among them, so no contact force
+            idx = np.hstack([itg._cb.reshape(-1, 2), itg._bg.reshape(-1, 4)])
+            sel = idx.ravel()
+            KC = np.hstack([itg.K[sel], itg.C[sel]]) * itg._minv[sel, None]
+            self._car_rows = (itg, idx.shape, KC, itg.f[sel] * itg._minv[sel])
+        _, shape, KC, f = self._car_rows
+        return (f - KC @ itg.x).reshape(shape)
 
     def get_state(self) -> dict:
         return {"integrator": self.integrator.get_state(), "t": self.t, "F_mean": self.F_mean.copy(),
