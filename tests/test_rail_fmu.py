@@ -510,7 +510,8 @@ _PERCENT_SCRIPT = textwrap.dedent("""
     vr = {v.name: v.valueReference for v in md.modelVariables}
     s.setReal([vr["speed"]], [float(sys.argv[3])])
     s.exitInitializationMode()
-    s.terminate(); s.freeInstance()
+    s.terminate()
+    s.fmi2FreeInstance(s.component)   # not s.freeInstance(): see the test
     print("MESSAGES:" + repr(msgs))
 """)
 
@@ -523,6 +524,10 @@ def test_percent_in_a_log_message_does_not_crash_the_host(fmu, tmp_path, params)
     # that a crash fails this test and not the whole session.
     # (Not tested: an FMU *extracted* into a folder with '%' in its name segfaults inside
     # pythonfmu 0.7's fmi2Instantiate even with logging off, before any of our code runs.)
+    # The script frees the instance but keeps the FMU's library loaded, as our master and the
+    # test session do (conftest.py): with fmpy's freeInstance, which also unloads it, this
+    # subprocess once aborted at exit ("corrupted double-linked list") after printing every
+    # message, a pythonfmu unload hazard unrelated to the '%' checked here.
     pct = tmp_path / "cache%s%n%d"
     V = 0.9 * params["speed"]
     TrackUnderTrain(dict(params, speed=V), N_WHEELS, cache_dirs=[pct])

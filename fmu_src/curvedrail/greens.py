@@ -533,6 +533,12 @@ class ExpTailConvolution(Convolution):
     def held_compliance(self, steps: int) -> np.ndarray:
         """Displacement of receiver i at the end of the next ``steps`` steps per unit force of the
         source in slot [i, s] (``_slot_src``) held over them (m/N, shape (n, S); steps <= fine)."""
+        if steps == 1:                                                  # the usual case: lag 0 only
+            try:
+                K0 = self._K0
+            except AttributeError:
+                K0 = self._K0 = np.ascontiguousarray(self._Kfine[:, 0])
+            return K0[self._rows[self.k % self.table.M]]
         s = np.arange(steps)
         rows = self._rows[(self.k + s) % self.table.M]                  # (steps, n, S)
         return self._Kfine[rows, (steps - 1 - s)[:, None, None]].sum(axis=0)

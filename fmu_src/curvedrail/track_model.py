@@ -227,10 +227,15 @@ class TrackUnderTrain:
             return self.u.copy(), np.zeros(self.n)
         u_free = c.free_response(n)
         Cs = c.held_compliance(n)
-        C = Cs[np.arange(self.n), c._self_slot]
+        try:
+            own = self._own_slot
+        except AttributeError:
+            own = self._own_slot = (np.arange(self.n), c._self_slot)
+        C = Cs[own]
         if F_last is not None:
             F_last = np.asarray(F_last, dtype=float)
-            u_free += (Cs * F_last[c._slot_src]).sum(axis=1) - C * F_last
+            Cs[own] = 0.0                       # the others' forces only (Cs is a fresh array)
+            u_free += (Cs * F_last[c._slot_src]).sum(axis=1)
         return u_free, C
 
     @property
