@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEPENDENCIES = ("curvedrail", "numpy", "scipy", "matplotlib", "fmpy", "pythonfmu")
+DEPENDENCIES = ("curvedrail", "numpy", "scipy", "numba", "matplotlib", "fmpy", "pythonfmu")
 
 
 def versions() -> dict:
