@@ -73,15 +73,14 @@ class ModelSlave(Fmi2Slave):
     # getter call per value.
     _MAX_PLANS = 64
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._get_plans, self._set_plans = {}, {}
+
     def get_real(self, vrs):
         """pythonfmu's get_real without its per-variable type checks (getters looked up once)."""
         key = tuple(vrs)
-        try:
-            plan = self._get_plans[key]
-        except AttributeError:
-            self._get_plans, plan = {}, None
-        except KeyError:
-            plan = None
+        plan = self._get_plans.get(key)
         if plan is None:
             plan = self._plan(key, self._real_getter, "source")
         if plan:
@@ -95,12 +94,7 @@ class ModelSlave(Fmi2Slave):
     def set_real(self, vrs, values):
         """pythonfmu's set_real without its per-variable type checks (setters looked up once)."""
         key = tuple(vrs)
-        try:
-            plan = self._set_plans[key]
-        except AttributeError:
-            self._set_plans, plan = {}, None
-        except KeyError:
-            plan = None
+        plan = self._set_plans.get(key)
         if plan is None:
             plan = self._plan(key, self._real_setter, "target")
         if plan:
