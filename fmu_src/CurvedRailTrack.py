@@ -116,8 +116,9 @@ class CurvedRailTrack(ModelSlave):
         m = self.model
         self._u[:] = m.u.tolist()
         self._v[:] = m.v.tolist()
-        self._obs[:] = m.obs.tolist()
-        self._phi[:] = m.phi.tolist()
+        self._obs[:] = m.observer.values()
+        if self.roll:
+            self._phi[:] = m.phi.tolist()
         self._interface_of = list(self._F)    # u_free, C computed when first read (_interface)
 
     def _interface(self):

@@ -141,7 +141,7 @@ class MetroTrain(ModelSlave):
 
     def do_step(self, current_time, step_size):
         try:
-            if all(c > 0.0 for c in self._C):   # the rail's interface model is connected: implicit contact
+            if min(self._C) > 0.0:   # the rail's interface model is connected: implicit contact
                 self.model.step_interface(step_size, self._u, self._u_free, self._C)
                 if not self._kernel_logged and step_size <= self.model.h_max * (1 + 1e-9):
                     self._kernel_logged = True   # the kernel is loaded (compiled once per machine) by the first such step

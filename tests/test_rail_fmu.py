@@ -512,7 +512,9 @@ _PERCENT_SCRIPT = textwrap.dedent("""
     s.exitInitializationMode()
     s.terminate()
     s.fmi2FreeInstance(s.component)   # not s.freeInstance(): see the test
-    print("MESSAGES:" + repr(msgs))
+    print("MESSAGES:" + repr(msgs), flush=True)
+    import os
+    os._exit(0)                       # not the interpreter's finalisation: see the test
 """)
 
 
@@ -524,10 +526,14 @@ def test_percent_in_a_log_message_does_not_crash_the_host(fmu, tmp_path, params)
     # that a crash fails this test and not the whole session.
     # (Not tested: an FMU *extracted* into a folder with '%' in its name segfaults inside
     # pythonfmu 0.7's fmi2Instantiate even with logging off, before any of our code runs.)
-    # The script frees the instance but keeps the FMU's library loaded, as our master and the
-    # test session do (conftest.py): with fmpy's freeInstance, which also unloads it, this
-    # subprocess once aborted at exit ("corrupted double-linked list") after printing every
-    # message, a pythonfmu unload hazard unrelated to the '%' checked here.
+    # What is checked ends with the FMI calls: the script frees the instance (keeping the FMU's
+    # library loaded, as our master and the test session do, conftest.py), prints the messages
+    # and leaves without the interpreter's finalisation. With finalisation, 2 of about 60 runs
+    # of this file aborted *after* printing every message ("corrupted double-linked list"),
+    # with and without unloading the library; not reproduced in 45 runs of the script alone.
+    # Suspect: fmpy's addLoggerProxy (one global pointer to the last callbacks wrapped), which
+    # only this test uses. Known issue in README; the suite's own exit covers finalisation
+    # with our FMUs loaded.
     pct = tmp_path / "cache%s%n%d"
     V = 0.9 * params["speed"]
     TrackUnderTrain(dict(params, speed=V), N_WHEELS, cache_dirs=[pct])

@@ -768,6 +768,12 @@ class Observer:
         dt = self.table.dt
         return np.array([u0, (u0 - u1) / dt, (u0 - 2.0 * u1 + u2) / dt**2])
 
+    def values(self) -> list:
+        """``y`` as a list of floats."""
+        u0, u1, u2 = self.hist
+        dt = self.table.dt
+        return [u0, (u0 - u1) / dt, (u0 - 2.0 * u1 + u2) / dt**2]
+
     def step(self, F):
         """Apply the forces over step k (loads at the middle of the step); (u, v, a) at its end: ``y``."""
         tab = self.table

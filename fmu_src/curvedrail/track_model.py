@@ -182,6 +182,8 @@ class TrackUnderTrain:
         return self.u
 
     def check_forces(self, F) -> np.ndarray:
+        if type(F) is list and math.isfinite(sum(F)):     # the FMU's inputs: checked without numpy
+            return np.array(F, dtype=float)
         F = np.asarray(F, dtype=float)
         if math.isfinite(F.sum()):
             return F
@@ -193,10 +195,13 @@ class TrackUnderTrain:
 
     def substeps(self, h: float) -> int:
         """Number of internal steps in a communication step h (must be a multiple of dt)."""
+        if h == getattr(self, "_last_substeps", (None,))[0]:
+            return self._last_substeps[1]
         n = int(round(h / self.dt))
         if n < 1 or abs(n * self.dt - h) > 1e-9 * max(h, self.dt):
             raise v.ParameterError(f"step_size = {h!r} is invalid: must be a positive multiple of the rail's internal "
                                    f"time step {self.dt!r} s (spacing / (M speed), M = {self.table.M})")
+        self._last_substeps = (h, n)
         return n
 
     def step(self, h: float, F) -> np.ndarray:

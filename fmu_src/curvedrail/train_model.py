@@ -227,6 +227,8 @@ class TrainModel:
         return np.asarray(self.roughness(self.wheel_positions(t)), float)
 
     def _wheels(self, name, a) -> np.ndarray:
+        if type(a) is list and len(a) == self.n_wheels and math.isfinite(sum(a)):   # the FMU's inputs
+            return np.array(a, float)
         a = np.asarray(a, float)
         if a.shape == (self.n_wheels,) and math.isfinite(a.sum()):    # the usual case, checked cheaply
             return a
