@@ -52,6 +52,7 @@ class Slave:
     time: float = 0.0
     _arrays: dict = field(default_factory=dict)
     io_wall_s: float = 0.0      # wall time in getReal/setReal of this FMU through get_real/set_real
+    io_wall_init_s: float = 0.0  # the part of io_wall_s spent up to the end of initialisation
     _group_index: dict = field(default_factory=dict)     # see group_reads
     _group_values: np.ndarray = None
 
@@ -143,15 +144,14 @@ class Slave:
         """Declare the lists of value references the master reads from this FMU. Between two calls
         that may change the FMU (doStep, setReal, setFMUstate, ...) they are then served by one
         fmi2GetReal of their union: one pythonfmu call costs some 10-20 µs whatever its length."""
-        union, pos = [], {}
+        ref_lists = [np.asarray(refs, dtype=np.uint32) for refs in ref_lists]
+        pos = {}
         for refs in ref_lists:
-            for r in np.asarray(refs, dtype=np.uint32).tolist():
-                if r not in pos:
-                    pos[r] = len(union)
-                    union.append(r)
-        self._group = np.array(union, dtype=np.uint32)
-        self._group_index = {np.asarray(refs, dtype=np.uint32).tobytes(): np.array([pos[r] for r in
-                             np.asarray(refs, dtype=np.uint32).tolist()], dtype=np.intp) for refs in ref_lists}
+            for r in refs.tolist():
+                pos.setdefault(r, len(pos))
+        self._group = np.array(list(pos), dtype=np.uint32)
+        self._group_index = {refs.tobytes(): np.array([pos[r] for r in refs.tolist()], dtype=np.intp)
+                             for refs in ref_lists}
         self._group_values = None
 
     def get_real(self, refs) -> np.ndarray:

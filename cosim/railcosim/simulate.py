@@ -72,7 +72,7 @@ def wall_split(wall: float, report, master) -> dict[str, float]:
     and recording bookkeeping (the rest)."""
     out = {"initialisation": float(report.init_wall_s)}
     out.update({f"{n}.doStep": float(t) for n, t in report.step_wall_s.items()})
-    out.update({f"{n}.getReal/setReal": float(s.io_wall_s - getattr(s, "io_wall_init_s", 0.0))
+    out.update({f"{n}.getReal/setReal": float(s.io_wall_s - s.io_wall_init_s)
                 for n, s in master.slaves.items()})
     out["master (rest)"] = float(wall - sum(out.values()))
     return out

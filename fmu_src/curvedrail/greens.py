@@ -764,9 +764,7 @@ class Observer:
     @property
     def y(self) -> np.ndarray:
         """(u, v, a) at the end of the last step."""
-        u0, u1, u2 = self.hist
-        dt = self.table.dt
-        return np.array([u0, (u0 - u1) / dt, (u0 - 2.0 * u1 + u2) / dt**2])
+        return np.array(self.values())
 
     def values(self) -> list:
         """``y`` as a list of floats."""
