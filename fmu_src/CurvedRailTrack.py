@@ -6,6 +6,7 @@ Variables (wheels i = 1..N numbered from the front of the train; positions are a
                           eccentric contact wheel.e[i] != 0 that of the contact point)
               phi[i]    rail twist under wheel i (rad), when built with roll outputs
               u_free[i], C[i]  interface model of the next step: u[i] at its end = u_free[i] + C[i] F[i]
+              u_free2[i], C2_lag1[i], C2[i]  the same two steps ahead (for a pipelined master)
               obs.u, obs.v, obs.a  at the fixed observation point (m, m/s, m/s2, positive down)
   parameters  speed, track.*, rail.*, support.type, pad.*, sleeper.mass, ballast.*, wheel.s0[i],
               obs.s, solver.*  (see curvedrail.track_model.RAIL_PARAMETERS)
@@ -36,7 +37,7 @@ class CurvedRailTrack(ModelSlave):
     author = "curvedrail contributors"
     description = "Flexible curved rail on periodic discrete supports (moving Green's functions): contact forces in, rail displacements out"
     version = "0.1.0"
-    STATE = ("_F", "_u", "_v", "_obs", "_u_free", "_C", "_h", "_phi")
+    STATE = ("_F", "_u", "_v", "_obs", "_u_free", "_C", "_h", "_phi", "_u_free2", "_C2_lag1", "_C2")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -54,6 +55,8 @@ class CurvedRailTrack(ModelSlave):
         self._obs = [0.0, 0.0, 0.0]   # names without '.': pythonfmu would bind obs.u to self.u
         self._u_free = [0.0] * self.n
         self._C = [0.0] * self.n
+        self._u_free2, self._C2_lag1, self._C2 = [0.0] * self.n, [0.0] * self.n, [0.0] * self.n
+        self._ahead_of = None                 # the same for u_free2, C2_lag1, C2 (_interface_ahead)
         self._h = float(self.p["solver.dt"])  # step of the interface model until the first doStep
         self._interface_of = None             # forces of the last step while u_free, C are not computed
         self.model = None
@@ -90,6 +93,20 @@ class CurvedRailTrack(ModelSlave):
                                         description=f"Interface model: compliance under wheel {i + 1} over the next step, "
                                                     f"u[{i + 1}] at its end = u_free[{i + 1}] + C[{i + 1}] F[{i + 1}]",
                                         getter=self._get_interface(self._C, i)))
+        for name, lst, desc in (
+                ("u_free2", self._u_free2, "Interface model two steps ahead (for a master that runs the vehicle one "
+                                           "step ahead of the rail): rail displacement under wheel {i} at the end of "
+                                           "the step after next if its forces were zero and the others' stayed as "
+                                           "they are, positive down"),
+                ("C2_lag1", self._C2_lag1, "Interface model two steps ahead: compliance under wheel {i} at the end of "
+                                           "the step after next for its own force over the next step; u[{i}] there = "
+                                           "u_free2[{i}] + C2_lag1[{i}] F_next + C2[{i}] F_after"),
+                ("C2", self._C2, "Interface model two steps ahead: compliance under wheel {i} over the step after "
+                                 "next for its own force over that step")):
+            for i in range(self.n):
+                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=I.exact, description=desc.format(i=i + 1),
+                                            getter=self._get_before(self._interface_ahead, lst, i)))
         if self.roll:
             for i in range(self.n):
                 self.register_variable(Real(f"phi[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
@@ -120,6 +137,7 @@ class CurvedRailTrack(ModelSlave):
         if self.roll:
             self._phi[:] = m.phi.tolist()
         self._interface_of = list(self._F)    # u_free, C computed when first read (_interface)
+        self._ahead_of = self._interface_of   # u_free2, C2_lag1, C2 likewise (_interface_ahead)
 
     def _interface(self):
         """u_free and C of the coming step, from the state and forces of the last step (computed on
@@ -135,16 +153,28 @@ class CurvedRailTrack(ModelSlave):
         self._C[:] = C.tolist()
         self._interface_of = None
 
+    def _interface_ahead(self):
+        """u_free2, C2_lag1, C2 (computed on the first read of one of them after a step)."""
+        if self._ahead_of is None:
+            return
+        if self.model.substeps(self._h) != 1:     # defined for steps of one internal step only
+            u_free2, C_lag1, C2 = self.model.u, 0.0 * self.model.u, 0.0 * self.model.u
+        else:
+            u_free2, C_lag1, C2 = self.model.interface_ahead(self._ahead_of)
+        self._u_free2[:], self._C2_lag1[:], self._C2[:] = u_free2.tolist(), C_lag1.tolist(), C2.tolist()
+        self._ahead_of = None
+
     def _get_interface(self, lst, i):
         return self._get_before(self._interface, lst, i)
 
     def _get_fmu_state(self):
         self._interface()                     # a saved state holds u_free, C computed
+        self._interface_ahead()
         return super()._get_fmu_state()
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
-        self._interface_of = None
+        self._interface_of = self._ahead_of = None
 
     # -- FMI -------------------------------------------------------------------------------------
     def exit_initialization_mode(self):

@@ -656,3 +656,60 @@ def test_eccentric_contact_roll_outputs_equal_the_core(cache_dir, params, tmp_pa
     f.terminate()
     f.freeInstance()
     assert abs(core.phi[0]) > 1e-3   # 20 mm offset: about 0.02 rad on the soft metro pads
+
+
+# ----------------------------------------------------------------------------------------------
+# Interface models and compiled kernels of the core
+# ----------------------------------------------------------------------------------------------
+def test_interface_models_predict_the_next_steps_exactly(params, tmp_path):
+    # The rail is linear, so its interface models are exact for the forces they assume: with the
+    # other wheels' forces held at F_last, u at the end of the next step is u_free + C F (one
+    # step) and at the end of the step after next u_free2 + C2_lag1 F_next + C2 F_after
+    # (interface_ahead). Reference: the engine stepped with those forces from a saved state.
+    # Tolerance: round-off of sums of ~10 terms of 1e-3 m (1e-12 of the displacement).
+    core = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    F = _forces(40, 5)
+    core.initialize(F[0])
+    for Fk in F[1:]:
+        core.step(DT, Fk)
+    F_last = F[-1]
+    u_free, C = core.interface(DT, F_last)
+    u_free2, C_lag1, C2 = core.interface_ahead(F_last)
+    assert np.all(C > 0) and np.all(C2 > 0) and np.all(C_lag1 > 0)
+    state = core.get_state()
+    for j in range(N_WHEELS):
+        F_next, F_after = F_last.copy(), F_last.copy()
+        F_next[j], F_after[j] = 1.3 * F_last[j], 0.6 * F_last[j]
+        u1 = core.step(DT, F_next)[j]
+        u2 = core.step(DT, F_after)[j]
+        core.set_state(state)
+        assert abs(u1 - (u_free[j] + C[j] * F_next[j])) < 1e-12 * abs(u1)
+        assert abs(u2 - (u_free2[j] + C_lag1[j] * F_next[j] + C2[j] * F_after[j])) < 1e-12 * abs(u2)
+
+
+def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):
+    # The engine's steps (exact part and exponential tail, the observer, the one-step interface
+    # model) run numba kernels (curvedrail._jit_rail) when numba is installed. Reference: the
+    # numpy code they were written from (use_jit = False), fed the same forces for 300 steps
+    # (0.15 s: the exact part wraps around many times). Only the order of the sums differs:
+    # agreement within 1e-12 of the displacement (measured ~1e-16), v and a
+    # accordingly.
+    pytest.importorskip("numba")
+    from curvedrail import _jit
+
+    assert _jit.kernels("_jit_rail") is not None, _jit.reason_unavailable
+    a = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    b = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    b.conv.use_jit = b.observer.use_jit = False
+    F = _forces(300, 7)
+    a.initialize(F[0])
+    b.initialize(F[0])
+    scale = np.abs(a.u).max()
+    for Fk in F:
+        ua, ub = a.step(DT, Fk).copy(), b.step(DT, Fk).copy()
+        assert np.abs(ua - ub).max() < 1e-12 * scale
+        # v and a are first and second differences of u: round-off of u times 2/dt and 4/dt^2
+        assert np.all(np.abs(a.obs - b.obs) <= 1e-12 * abs(b.obs[0]) * np.array([1.0, 2 / DT, 4 / DT**2]))
+        for x, y in zip(a.interface(DT, Fk), b.interface(DT, Fk)):
+            assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max()
+    assert np.ptp(a.obs) > 0

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 import scipy.interpolate
 
+from . import _jit
 from . import _validate as v
 from .field import expm_fast
 from .params import Track
@@ -514,6 +515,15 @@ class ExpTailConvolution(Convolution):
             self.preload(initial_forces)
 
     @property
+    def lag0(self) -> np.ndarray:
+        """The lag-0 kernel of every table row (m/N; the last row is the zero row)."""
+        try:
+            return self._K0
+        except AttributeError:
+            self._K0 = np.ascontiguousarray(self._Kfine[:, 0])
+            return self._K0
+
+    @property
     def _tail(self) -> bool:
         return self.fit.get("used", False)
 
@@ -534,17 +544,29 @@ class ExpTailConvolution(Convolution):
         """Displacement of receiver i at the end of the next ``steps`` steps per unit force of the
         source in slot [i, s] (``_slot_src``) held over them (m/N, shape (n, S); steps <= fine)."""
         if steps == 1:                                                  # the usual case: lag 0 only
-            try:
-                K0 = self._K0
-            except AttributeError:
-                K0 = self._K0 = np.ascontiguousarray(self._Kfine[:, 0])
-            return K0[self._rows[self.k % self.table.M]]
+            return self.lag0[self._rows[self.k % self.table.M]]
         s = np.arange(steps)
         rows = self._rows[(self.k + s) % self.table.M]                  # (steps, n, S)
         return self._Kfine[rows, (steps - 1 - s)[:, None, None]].sum(axis=0)
 
+    #: step through the compiled kernel (curvedrail._jit_rail) when numba is there
+    use_jit = True
+
     def step(self, F) -> np.ndarray:
         F = np.asarray(F, dtype=float)
+        if self.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
+            k = self.k
+            u = np.empty(self.n)
+            self.head = jit.exp_tail_step(F, self._slot_src, self._rows[k % self.table.M], self._hot, self.fine,
+                                          len(self._hot) - 1, self.buffer, self.head, self.Y,
+                                          self.Y_out[k % self.mem], self._z, self._tail, u)
+            self.u = u
+            self.k = k + 1
+            return u
+        return self._step_numpy(F)
+
+    def _step_numpy(self, F) -> np.ndarray:
+        """:meth:`step` in numpy (the reference of the compiled kernel)."""
         k, h, f = self.k, self.head, self.fine
         out = np.matmul(F[self._slot_src][:, None, :], self._hot[self._rows[k % self.table.M]])[:, 0]
         buf = self.buffer
@@ -747,6 +769,9 @@ class Observer:
     exact displacement samples (v at t_n is the mean over the last step; a at t_n is the central
     second difference at t_{n−1}, one step late)."""
 
+    #: step through the compiled kernel (curvedrail._jit_rail) when numba is there
+    use_jit = True
+
     def __init__(self, table: ObservationTable, speed: float, wheel_positions):
         self.table = table
         self.speed = speed
@@ -759,6 +784,8 @@ class Observer:
         x0 = (table.x_obs - table.r_min - self.s0) / table.dr           # wheels' table coordinates at t = 0
         self._order = np.argsort(x0, kind="stable")                      # the wheels by x
         self._x0 = x0[self._order].tolist()
+        self._x0_arr = np.ascontiguousarray(x0[self._order])
+        self._K = np.ascontiguousarray(table.K)                        # for the kernel (one layout)
         self._dxdk = speed * table.dt / table.dr                       # ... and their change per step
 
     @property
@@ -782,6 +809,23 @@ class Observer:
         lo = bisect.bisect_left(self._x0, 2.0 + c)
         hi = bisect.bisect_right(self._x0, tab.K.shape[0] - 3 + c)
         h, n = self.head, self.mem
+        if self.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
+            u = jit.observer_step(self._x0_arr, self._order, np.asarray(F, dtype=float), c, lo, hi, self._K,
+                                  self.buffer, h) if hi > lo else self.buffer[h]
+        else:
+            u = self._blend_numpy(F, c, lo, hi)
+        self.hist = (float(u), self.hist[0], self.hist[1])
+        self.head = h + 1
+        if self.head == n:                  # shift the future back to column 0
+            self.buffer[:n] = self.buffer[n:]
+            self.buffer[n:] = 0.0
+            self.head = 0
+        self.k += 1
+
+    def _blend_numpy(self, F, c, lo, hi) -> float:
+        """The wheels' contributions of :meth:`step` in numpy (the reference of the compiled kernel);
+        the displacement at the end of the step."""
+        tab, h, n = self.table, self.head, self.mem
         if hi > lo:
             idx, w = [], []
             for xj, Fj in zip(self._x0[lo:hi], np.asarray(F, dtype=float)[self._order[lo:hi]].tolist()):
@@ -792,13 +836,7 @@ class Observer:
                 w += (f * ((2.0 - t) * t - 1.0) * t, f * ((3.0 * t - 5.0) * t * t + 2.0),
                       f * ((4.0 - 3.0 * t) * t + 1.0) * t, f * (t - 1.0) * t * t)
             self.buffer[h:h + n] += np.dot(w, tab.K[idx])
-        self.hist = (float(self.buffer[h]), self.hist[0], self.hist[1])
-        self.head = h + 1
-        if self.head == n:                  # shift the future back to column 0
-            self.buffer[:n] = self.buffer[n:]
-            self.buffer[n:] = 0.0
-            self.head = 0
-        self.k += 1
+        return self.buffer[h]
 
     def preload(self, F):
         """Start as if the forces F had acted, at their moving positions, over the whole memory."""

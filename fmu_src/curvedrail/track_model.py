@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _jit
 from . import _validate as v
 from . import greens
 from .params import CHN60, DirectFixation, DoubleLayer, Kelvin, RailSection, Track, Zener
@@ -230,6 +231,12 @@ class TrackUnderTrain:
         c = self.conv
         if n > c.fine:
             return self.u.copy(), np.zeros(self.n)
+        if n == 1 and c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
+            u_free, C = np.empty(self.n), np.empty(self.n)
+            F = np.zeros(self.n) if F_last is None else np.asarray(F_last, dtype=float)
+            jit.interface_one_step(F, c._slot_src, c._rows[c.k % c.table.M], c.lag0, c._self_slot, c.buffer, c.head,
+                                   c.Y, c.Y_out[c.k % c.mem], c._z, c._tail, u_free, C)
+            return u_free, C
         u_free = c.free_response(n)
         Cs = c.held_compliance(n)
         try:
@@ -242,6 +249,31 @@ class TrackUnderTrain:
             Cs[own] = 0.0                       # the others' forces only (Cs is a fresh array)
             u_free += (Cs * F_last[c._slot_src]).sum(axis=1)
         return u_free, C
+
+    def interface_ahead(self, F_last) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Affine model of the step after next (steps of one internal step), for a master that runs
+        the vehicle one step ahead of the rail: u at its end ≈ u_free2 + C_lag1 · F_next + C2 · F_after
+        per wheel, F_next and F_after the wheel's own forces over the next step and the one after.
+
+        u_free2 (m): the displacement due to the forces already applied, plus the other wheels'
+        forces over both steps taken equal to ``F_last``; C_lag1 (m/N): the lag-1 kernel of the
+        wheel's own force; C2 (m/N): its lag-0 kernel over the step after next. Requires an exact
+        part of at least 2 lags (always: at least 8)."""
+        c = self.conv
+        k, M = c.k, c.table.M
+        F_last = np.asarray(F_last, dtype=float)
+        u = c.buffer[:, c.head + 1].copy()
+        if c._tail:
+            Y = (c.Y * c._z + c.Y_out[k % c.mem]) * c._z + c.Y_out[(k + 1) % c.mem]
+            u += Y.real.sum(axis=1)
+        K1 = c._Kfine[c._rows[k % M], 1]                 # (n, S): force over the next step, lag 1
+        K0 = c.lag0[c._rows[(k + 1) % M]]               # force over the step after next, lag 0
+        own = (np.arange(self.n), c._self_slot)
+        C_lag1, C2 = K1[own], K0[own]
+        others = K1 + K0
+        others[own] = 0.0
+        u += (others * F_last[c._slot_src]).sum(axis=1)
+        return u, C_lag1, C2
 
     @property
     def obs(self) -> np.ndarray:

@@ -1,0 +1,112 @@
+"""Compiled (numba) kernels of the rail engine's steps; see curvedrail._jit.
+
+Self-contained on purpose (numpy, numba only): curvedrail._jit imports it from a copy in the user
+cache named by its content, so that numba's on-disk cache survives across processes and FMU
+extractions. The numpy code in curvedrail.greens (ExpTailConvolution.step, Observer.step) is the
+reference: the arithmetic is the same, only the order of the sums differs
+(tests/test_greens.py compares them).
+"""
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def exp_tail_step(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, tail, u):
+    """One step of ExpTailConvolution: the forces F (N) enter the exact part ``buf`` (columns
+    h .. h + fine − 1) and, with ``tail``, the exponential state Y (Y ← z Y + β F + Y_out, then
+    Y_out ← −β z^mem F: the row of the step ``mem`` steps back, overwritten for ``mem`` steps
+    ahead). Writes the displacement at the end of the step into u and returns the new head."""
+    n, S = rows.shape
+    P = z.shape[0]
+    bs = np.empty(P, dtype=np.complex128)
+    os_ = np.empty(P, dtype=np.complex128)
+    for i in range(n):
+        for p in range(P):
+            bs[p] = 0.0
+            os_[p] = 0.0
+        for s in range(S):
+            r = rows[i, s]
+            if r == zero_row:
+                continue
+            Fs = F[slot_src[i, s]]
+            row = hot[r]
+            for m in range(fine):
+                buf[i, h + m] += Fs * row[m]
+            if tail:
+                for p in range(P):
+                    bs[p] += Fs * complex(row[fine + 2 * p], row[fine + 2 * p + 1])
+                    os_[p] += Fs * complex(row[fine + 2 * P + 2 * p], row[fine + 2 * P + 2 * p + 1])
+        ui = buf[i, h]
+        if tail:
+            for p in range(P):
+                y = Y[i, p] * z[p] + bs[p] + Y_out[i, p]
+                Y[i, p] = y
+                Y_out[i, p] = os_[p]
+                ui += y.real
+        u[i] = ui
+    if h + 1 == fine:                   # shift the exact part back to column 0
+        for i in range(n):
+            for m in range(fine):
+                buf[i, m] = buf[i, fine + m]
+                buf[i, fine + m] = 0.0
+        return 0
+    return h + 1
+
+
+@njit(cache=True, nogil=True)
+def observer_step(x0, order, F, c, lo, hi, K, buf, h):
+    """One step of Observer: the wheels lo..hi−1 (sorted by table coordinate x0, at x0 − c this
+    step) add their Catmull–Rom blend of the kernel rows K to the future displacement ``buf``
+    (columns h .. h + mem − 1). Returns the displacement at the end of the step (column h)."""
+    mem = K.shape[1]
+    for j in range(lo, hi):
+        x = x0[j] - c
+        i = int(x)
+        t = x - i
+        f = 0.5 * F[order[j]]
+        w0 = f * ((2.0 - t) * t - 1.0) * t
+        w1 = f * ((3.0 * t - 5.0) * t * t + 2.0)
+        w2 = f * ((4.0 - 3.0 * t) * t + 1.0) * t
+        w3 = f * (t - 1.0) * t * t
+        r0, r1, r2, r3 = K[i - 1], K[i], K[i + 1], K[i + 2]
+        for m in range(mem):
+            buf[h + m] += w0 * r0[m] + w1 * r1[m] + w2 * r2[m] + w3 * r3[m]
+    return buf[h]
+
+
+@njit(cache=True, nogil=True)
+def interface_one_step(F_last, slot_src, rows, K0, self_slot, buf, h, Y, Y_out, z, tail, u_free, C):
+    """TrackUnderTrain.interface for a step of one internal step: the free displacement at its end
+    (exact part, column h, plus the exponential state advanced once without new force) plus the
+    other wheels' lag-0 kernels times F_last, into u_free; the own lag-0 kernel into C."""
+    n, S = rows.shape
+    P = z.shape[0]
+    for i in range(n):
+        ui = buf[i, h]
+        if tail:
+            for p in range(P):
+                ui += (Y[i, p] * z[p] + Y_out[i, p]).real
+        ci = 0.0
+        for s in range(S):
+            kv = K0[rows[i, s]]
+            if s == self_slot[i]:
+                ci = kv
+            else:
+                ui += kv * F_last[slot_src[i, s]]
+        u_free[i] = ui
+        C[i] = ci
+
+
+def warm_up():
+    """Compile (or load from numba's cache) the kernels for the argument types the engine uses."""
+    n, S, f, P = 2, 2, 3, 2
+    hot = np.zeros((3, f + 4 * P))
+    exp_tail_step(np.ones(n), np.zeros((n, S), dtype=np.int64), np.zeros((n, S), dtype=np.int64), hot, f, 2,
+                  np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
+                  np.zeros((n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True, np.zeros(n))
+    interface_one_step(np.ones(n), np.zeros((n, S), dtype=np.int64), np.zeros((n, S), dtype=np.int64), np.zeros(3),
+                       np.zeros(n, dtype=np.int64), np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
+                       np.zeros((n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True, np.zeros(n),
+                       np.zeros(n))
+    observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
+                  np.zeros((10, 4)), np.zeros(8), 0)
