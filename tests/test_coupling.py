@@ -95,6 +95,74 @@ def test_default_coupling_matches_monolithic(tmp_path):
     assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
+def test_pipelined_coupling_matches_monolithic_and_gauss_seidel(tmp_path):
+    # The pipelined algorithm (railcosim.pipelined: the vehicle's step n beside the rail's step
+    # n - 1, the rail in a worker process) on the case of the test above. References: the
+    # monolithic solver (criterion of issue 6: within 1 % of the rms dynamic force; measured
+    # 0.10 %, the same as sequential Gauss-Seidel), and sequential Gauss-Seidel with the
+    # interface model: they differ only by the other wheels' lag-0 and lag-1 kernels acting on
+    # their force of the step before (measured 0.002 %; bound 0.05 %). The same algorithm with
+    # the rail in this process (the same arithmetic, sequentially) gives identical results.csv.
+    case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
+    fmus = tmp_path / "fmus"
+    pipe = run_simulation(case, tmp_path / "pipe", progress=False, algorithm="pipelined", fmu_dir=fmus)
+    gs = run_simulation(case, tmp_path / "gs", progress=False, algorithm="gauss-seidel", fmu_dir=fmus)
+    assert pipe.report.error is None and pipe.summary["algorithm"] == "pipelined"
+    n = int(round(0.2 / 1e-4))
+    F0, out, F_static = _monolithic(case, n)
+    F_pipe = np.array([pipe.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
+    F_gs = np.array([gs.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
+    assert F_pipe.shape == (n + 1, 4)
+    np.testing.assert_allclose(pipe.columns["time_s"][1:], out["t_s"], rtol=0, atol=1e-12)
+    sel = out["t_s"] >= 0.05
+    dyn = np.sqrt(np.mean((out["F_rail_N"][sel] - F_static) ** 2))
+    err = np.sqrt(np.mean((F_pipe[1:][sel] - out["F_rail_N"][sel]) ** 2)) / dyn
+    assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
+    diff = np.sqrt(np.mean((F_pipe[1:][sel] - F_gs[1:][sel]) ** 2)) / dyn
+    assert diff < 5e-4, f"pipelined vs Gauss-Seidel {100 * diff:.4f} % of the dynamic force"
+    # the recorded rail outputs are the rail's own (not the promises): obs and u at every step
+    assert np.ptp(pipe.columns["obs_a_m_per_s2"]) > 0
+    np.testing.assert_allclose(pipe.columns["u_rail_1_m"], gs.columns["u_rail_1_m"], rtol=1e-3)
+    local = run_simulation(case, tmp_path / "local", progress=False, algorithm="pipelined", fmu_dir=fmus,
+                           rail_process=False)
+    assert local.report.error is None
+    assert (tmp_path / "local" / "results.csv").read_text() == (tmp_path / "pipe" / "results.csv").read_text()
+    split = pipe.summary["wall_split_s"]
+    assert "rail.doStep (worker process, in parallel)" in split and split["rail.doStep (worker process, in parallel)"] > 0
+
+
+def test_rail_in_a_worker_process_reports_its_failures(tmp_path):
+    # RemoteSlave: an FMU failure in the worker comes back as the same FMUError (FMU, call, time,
+    # status, the FMU's own message), the worker lives on for the next calls, and a worker that
+    # dies is reported as a failure of its FMU instead of hanging the master.
+    from railcosim.fmi import FMUError
+    from railcosim.remote import RemoteSlave
+    from railcosim.simulate import ensure_fmus
+
+    case = _case(dt=1e-4, duration=0.01)
+    paths = ensure_fmus(case, tmp_path / "fmus")
+    r = RemoteSlave("rail", paths["rail"], str(tmp_path / "unz"))
+    r.instantiate()
+    r.call("fmi2SetupExperiment", r.fmu.setupExperiment, None, 0.0, None)
+    r.call("fmi2EnterInitializationMode", r.fmu.enterInitializationMode)
+    r.call("fmi2ExitInitializationMode", r.fmu.exitInitializationMode)
+    F = r.refs([f"F[{i}]" for i in range(1, 5)])
+    u = r.refs([f"u[{i}]" for i in range(1, 5)])
+    r.group_reads([u])
+    r.step_async(0.0, 1e-4, F, [7e4, 7e4, float("nan"), 7e4])
+    with pytest.raises(FMUError) as e:
+        r.step_wait()
+    assert e.value.fmu == "rail" and "F[3] = nan is invalid" in str(e.value)
+    r.step_async(0.0, 1e-4, F, [7e4] * 4)      # the worker is still there
+    r.step_wait()
+    assert np.all(r.get_real(u) > 1e-3)        # the static deflection, positive down
+    r._proc.kill()
+    with pytest.raises(FMUError, match="worker process"):
+        r.step_async(1e-4, 1e-4, F, [7e4] * 4)
+        r.step_wait()
+    r.terminate()
+
+
 def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, monkeypatch):
     # The master reads each FMU's coupling and recorded outputs with one getReal per change of
     # that FMU (Slave.group_reads), and the FMUs answer from precomputed (list, index) plans

@@ -688,8 +688,8 @@ def test_interface_models_predict_the_next_steps_exactly(params, tmp_path):
 
 
 def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):
-    # The engine's steps (exact part and exponential tail, the observer, the one-step interface
-    # model) run numba kernels (curvedrail._jit_rail) when numba is installed. Reference: the
+    # The engine's steps (exact part and exponential tail, the observer, the interface
+    # models) run numba kernels (curvedrail._jit_rail) when numba is installed. Reference: the
     # numpy code they were written from (use_jit = False), fed the same forces for 300 steps
     # (0.15 s: the exact part wraps around many times). Only the order of the sums differs:
     # agreement within 1e-12 of the displacement (measured ~1e-16), v and a
@@ -710,6 +710,6 @@ def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):
         assert np.abs(ua - ub).max() < 1e-12 * scale
         # v and a are first and second differences of u: round-off of u times 2/dt and 4/dt^2
         assert np.all(np.abs(a.obs - b.obs) <= 1e-12 * abs(b.obs[0]) * np.array([1.0, 2 / DT, 4 / DT**2]))
-        for x, y in zip(a.interface(DT, Fk), b.interface(DT, Fk)):
+        for x, y in zip(a.interface(DT, Fk) + a.interface_ahead(Fk), b.interface(DT, Fk) + b.interface_ahead(Fk)):
             assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max()
     assert np.ptp(a.obs) > 0

@@ -100,7 +100,7 @@ def _add_simulate(sub, name, help_text, with_case=True):
         p.add_argument("case", help="shipped case name or a TOML file")
     p.add_argument("--out", type=Path, required=with_case, default=None if with_case else Path("curvedrail-demo"),
                    help="result folder" + ("" if with_case else " (default: ./curvedrail-demo)"))
-    p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "iterative"), help="coupling algorithm (default: the case's)")
+    p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "iterative", "pipelined"), help="coupling algorithm (default: the case's)")
     p.add_argument("--step", type=float, help="communication step, s (default: the case's)")
     p.add_argument("--duration", type=float, help="simulated time, s (default: the whole train past the observation point)")
     p.add_argument("--record-every", type=int, help="record every N-th step (default 1)")
@@ -128,7 +128,7 @@ def _add_sweep(sub):
     p.add_argument("--sweep", type=Path, help="TOML file with the [sweep] table (default: the case's own)")
     p.add_argument("--workers", type=int, help="local worker processes, 1 thread each (default: the CPUs, at most the points)")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
-    p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "iterative"), help="coupling algorithm (default: the case's)")
+    p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "iterative", "pipelined"), help="coupling algorithm (default: the case's)")
     p.add_argument("--step", type=float, help="communication step, s (default: the case's)")
     p.add_argument("--duration", type=float, help="simulated time, s (default: the whole train past the observation point)")
     p.add_argument("--record-every", type=int, help="record every N-th step (default 1)")

@@ -17,8 +17,11 @@ import numpy as np
 
 from . import cases
 from .fmi import Slave
-from .master import ALGORITHMS, Connection, Master, Recorder
+from .master import ALGORITHMS as _MASTER_ALGORITHMS, Connection, Master, Recorder
 from .results import write_csv, write_metadata
+
+#: the master's algorithms and the pipelined one (railcosim.pipelined)
+ALGORITHMS = _MASTER_ALGORITHMS + ("pipelined",)
 
 #: How far (m) before and after the observation point the pass-by is simulated by default.
 MARGIN_M = 10.0
@@ -74,6 +77,13 @@ def wall_split(wall: float, report, master) -> dict[str, float]:
     out.update({f"{n}.doStep": float(t) for n, t in report.step_wall_s.items()})
     out.update({f"{n}.getReal/setReal": float(s.io_wall_s - s.io_wall_init_s)
                 for n, s in master.slaves.items()})
+    if getattr(master, "algorithm", "") == "pipelined" and hasattr(master.slaves["rail"], "step_async"):
+        # the rail runs in its worker process at the same time: its parts are not in the sum, and
+        # the rest includes the master's waiting for it
+        par = {f"{k} (worker process, in parallel)": out.pop(k) for k in ("rail.doStep", "rail.getReal/setReal")}
+        out["master (rest, incl. waiting for the rail)"] = float(wall - sum(out.values()))
+        out.update(par)
+        return out
     out["master (rest)"] = float(wall - sum(out.values()))
     return out
 
@@ -165,10 +175,35 @@ def _n_wheels(slave: Slave) -> int:
     return sum(1 for name in slave.vrs if name.startswith("F[") and name.endswith("]"))
 
 
+def _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, rail_process):
+    """The pipelined algorithm's master; the rail FMU in a worker process if ``rail_process``."""
+    from .pipelined import PipelinedMaster
+
+    need = [f"{q}[{i}]" for q in ("u_free2", "C2_lag1", "C2") for i in range(1, n + 1)]
+    if not use_interface or any(x not in rail.vrs for x in need):
+        raise cases.ParameterError("simulation.algorithm = 'pipelined' is invalid here: it needs the rail's interface "
+                                   "model (u_free2[i], C2_lag1[i], C2[i]) and a vehicle with the interface inputs "
+                                   "(coupling.mapping interface_displacement, interface_compliance)")
+    wheels = range(1, n + 1)
+    roles = {"force": [mapping["force"].format(i=i) for i in wheels], "rail_force": [f"F[{i}]" for i in wheels],
+             "u_rail": [mapping["rail_displacement"].format(i=i) for i in wheels],
+             "v_rail": [mapping["rail_velocity"].format(i=i) for i in wheels] if mapping.get("rail_velocity") else None,
+             "u_rail_free": [mapping["interface_displacement"].format(i=i) for i in wheels],
+             "C_rail": [mapping["interface_compliance"].format(i=i) for i in wheels]}
+    roles.update({q: [f"{q}[{i}]" for i in wheels] for q in ("u", "u_free", "C", "u_free2", "C2_lag1", "C2")})
+    if rail_process:
+        from .remote import RemoteSlave
+        rail = RemoteSlave.load("rail", rail.path, rail.unzip_dir)
+    return PipelinedMaster({"rail": rail, "vehicle": vehicle}, con, roles, step=h)
+
+
 def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step: float | None = None,
                    duration: float | None = None, record_every: int | None = None, progress: bool = True,
-                   fmu_dir: Path | None = None, interface: bool | None = None) -> SimulationResult:
-    """Co-simulate the case's rail and vehicle FMUs; write results, spectra and plots."""
+                   fmu_dir: Path | None = None, interface: bool | None = None,
+                   rail_process: bool = True) -> SimulationResult:
+    """Co-simulate the case's rail and vehicle FMUs; write results, spectra and plots.
+    ``rail_process``: with the pipelined algorithm, run the rail FMU in a worker process (else in
+    this one, sequentially: the same numbers)."""
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
     sim = dict(case.get("simulation", {}))
     algorithm = algorithm or sim.get("algorithm", "gauss-seidel")
@@ -197,8 +232,13 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     mapping = coupling_mapping(case, vehicle)
     use_interface = interface if interface is not None else bool(sim.get("interface", True))
     use_interface = use_interface and bool(mapping["interface_displacement"]) and bool(mapping["interface_compliance"])
-    master = Master({"rail": rail, "vehicle": vehicle}, connections(rail, vehicle, n, use_interface, mapping),
-                    order=["vehicle", "rail"], init_order=["rail", "vehicle"], algorithm=algorithm, step=h)
+    con = connections(rail, vehicle, n, use_interface, mapping)
+    if algorithm == "pipelined":
+        master = _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, rail_process)
+        rail = master.slaves["rail"]
+    else:
+        master = Master({"rail": rail, "vehicle": vehicle}, con, order=["vehicle", "rail"],
+                        init_order=["rail", "vehicle"], algorithm=algorithm, step=h)
     every = int(record_every or sim.get("record_every", 1))
     rec_vars = ([("rail", f"u[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
                 + [("rail", "obs.u"), ("rail", "obs.v"), ("rail", "obs.a")]

@@ -97,6 +97,32 @@ def interface_one_step(F_last, slot_src, rows, K0, self_slot, buf, h, Y, Y_out, 
         C[i] = ci
 
 
+@njit(cache=True, nogil=True)
+def interface_two_steps(F_last, slot_src, rows_a, rows_b, K01, self_slot, buf, h, Y, Y_out_a, Y_out_b, z, tail,
+                        u_free2, C_lag1, C2):
+    """TrackUnderTrain.interface_ahead: the free displacement at the end of the step after next
+    (exact part column h + 1, the exponential state advanced twice without new force) plus the
+    other wheels' kernels (lag 1 of the next step's rows_a, lag 0 of the following step's rows_b)
+    times F_last, into u_free2; the own lag-1 and lag-0 kernels into C_lag1 and C2. K01: the
+    kernels' first two lags per table row."""
+    n, S = rows_a.shape
+    P = z.shape[0]
+    for i in range(n):
+        ui = buf[i, h + 1]
+        if tail:
+            for p in range(P):
+                ui += ((Y[i, p] * z[p] + Y_out_a[i, p]) * z[p] + Y_out_b[i, p]).real
+        for s in range(S):
+            k1 = K01[rows_a[i, s], 1]
+            k0 = K01[rows_b[i, s], 0]
+            if s == self_slot[i]:
+                C_lag1[i] = k1
+                C2[i] = k0
+            else:
+                ui += (k1 + k0) * F_last[slot_src[i, s]]
+        u_free2[i] = ui
+
+
 def warm_up():
     """Compile (or load from numba's cache) the kernels for the argument types the engine uses."""
     n, S, f, P = 2, 2, 3, 2
@@ -108,5 +134,10 @@ def warm_up():
                        np.zeros(n, dtype=np.int64), np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
                        np.zeros((n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True, np.zeros(n),
                        np.zeros(n))
+    interface_two_steps(np.ones(n), np.zeros((n, S), dtype=np.int64), np.zeros((n, S), dtype=np.int64),
+                        np.zeros((n, S), dtype=np.int64), np.zeros((3, 2)), np.zeros(n, dtype=np.int64),
+                        np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
+                        np.zeros((n, P), dtype=np.complex128), np.zeros((n, P), dtype=np.complex128),
+                        np.zeros(P, dtype=np.complex128), True, np.zeros(n), np.zeros(n), np.zeros(n))
     observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
                   np.zeros((10, 4)), np.zeros(8), 0)

@@ -524,6 +524,15 @@ class ExpTailConvolution(Convolution):
             return self._K0
 
     @property
+    def lags01(self) -> np.ndarray:
+        """The first two lags of the kernel of every table row (m/N, rows × 2; last: the zero row)."""
+        try:
+            return self._K01
+        except AttributeError:
+            self._K01 = np.ascontiguousarray(self._Kfine[:, :2])
+            return self._K01
+
+    @property
     def _tail(self) -> bool:
         return self.fit.get("used", False)
 

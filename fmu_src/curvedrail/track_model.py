@@ -262,6 +262,12 @@ class TrackUnderTrain:
         c = self.conv
         k, M = c.k, c.table.M
         F_last = np.asarray(F_last, dtype=float)
+        if c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
+            u, C_lag1, C2 = np.empty(self.n), np.empty(self.n), np.empty(self.n)
+            jit.interface_two_steps(F_last, c._slot_src, c._rows[k % M], c._rows[(k + 1) % M], c.lags01, c._self_slot,
+                                    c.buffer, c.head, c.Y, c.Y_out[k % c.mem], c.Y_out[(k + 1) % c.mem], c._z,
+                                    c._tail, u, C_lag1, C2)
+            return u, C_lag1, C2
         u = c.buffer[:, c.head + 1].copy()
         if c._tail:
             Y = (c.Y * c._z + c.Y_out[k % c.mem]) * c._z + c.Y_out[(k + 1) % c.mem]

@@ -1,0 +1,163 @@
+"""Pipelined Gauss–Seidel with the rail's interface model: the vehicle one step ahead of the rail.
+
+Gauss–Seidel with the interface model (``railcosim.master``, the vehicle first) is exact for the
+linear rail but sequential: the vehicle's step n needs u_free(n), which the rail can only give
+after it has applied the force of step n − 1. That dependence is linear and known,
+
+    u_free(n) = u_free2 + C2_lag1 · F(n − 1),      C(n) = C2,
+
+where u_free2, C2_lag1, C2 (per wheel, the rail FMU's "interface model two steps ahead") are
+available after the rail's step n − 2. So the vehicle's step n and the rail's step n − 1 run at
+the same time, the rail in a worker process (:class:`railcosim.remote.RemoteSlave`) on the other
+core. The vehicle starts each step from the displacement the rail promised for its end,
+u(n) = u_free(n − 1) + C(n − 1) · F(n − 1), and v = its change over the step (the rail's own
+outputs arrive one step later and are what is recorded). The one difference from sequential
+Gauss–Seidel: the other wheels' lag-0 and lag-1 kernels act on their force of the step before
+(F(n − 1) instead of F(n)), a term far below the coupling error (the bogie's wheels are 2.5 m
+apart: a wave needs several steps to cross). Recorded rows pair the vehicle's outputs at t_n with
+the rail's at t_n.
+
+Requires the rail's outputs u_free2[i], C2_lag1[i], C2[i], the vehicle's inputs for the interface
+model, and a communication step of one internal step of the rail. Works with an in-process rail
+too (then sequentially: the same numbers; tests use it).
+"""
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+
+from .fmi import FMUError
+from .master import Master, Recorder, RunReport
+
+
+class PipelinedMaster(Master):
+    """Two slaves, "vehicle" and "rail", coupled by ``roles``: dict of rail/vehicle variable
+    names per wheel (lists): force (vehicle) -> rail_force (rail); rail u, u_free, C, u_free2,
+    C2_lag1, C2 (rail) -> vehicle u_rail, v_rail (or None), u_rail_free, C_rail."""
+
+    def __init__(self, slaves, connections, roles: dict, step: float = 1e-4, parameters=None,
+                 init_order=("rail", "vehicle")):
+        super().__init__(slaves, connections, order=["vehicle", "rail"], algorithm="gauss-seidel", step=step,
+                         parameters=parameters, init_order=list(init_order))
+        self.algorithm = "pipelined"
+        self.roles = roles
+
+    def _refs(self):
+        r, v, q = self.slaves["rail"], self.slaves["vehicle"], self.roles
+        self._F_veh = v.refs(q["force"])
+        self._F_rail = r.refs(q["rail_force"])
+        self._rail_first = {k: r.refs(q[k]) for k in ("u_free", "C")}      # read once, for the first step
+        self._rail_out = {k: r.refs(q[k]) for k in ("u", "u_free2", "C2_lag1", "C2")}   # after every step
+        self._veh_in = [v.refs(q[k]) if q.get(k) else None for k in ("u_rail", "v_rail", "u_rail_free", "C_rail")]
+
+    def _group_reads(self, recorder: Recorder):
+        rec = {s.name: [] for s in self.slaves.values()}
+        for s, refs, _ in recorder._plan:
+            rec[s.name].append(refs)
+        self.slaves["rail"].group_reads(list(self._rail_out.values()) + rec["rail"])
+        self.slaves["vehicle"].group_reads([self._F_veh] + rec["vehicle"])
+
+    def _record(self, recorder: Recorder, t: float, vehicle_rows: dict):
+        vals = [vehicle_rows[id(refs)] if s.name == "vehicle" else s.get_real(refs) for s, refs, _ in recorder._plan]
+        recorder.times.append(t)
+        recorder.rows.append(np.concatenate(vals) if vals else np.zeros(0))
+
+    def _vehicle_rows(self, recorder):
+        v = self.slaves["vehicle"]
+        return {id(refs): v.get_real(refs) for s, refs, _ in recorder._plan if s is v}
+
+    def run(self, t_end: float, recorder: Recorder, progress: bool = False) -> RunReport:
+        """Initialise, step to t_end, record; on an FMU failure stop and report it (results kept)."""
+        self.step_wall = {n: 0.0 for n in self.slaves}
+        wall0 = _time.perf_counter()
+        self._t_init, self._done, bar = 0.0, 0, None
+        err = {}
+        try:
+            if progress:
+                from tqdm import tqdm
+                bar = tqdm(total=int(round((t_end - self.t) / self.h)), unit="step", mininterval=1.0,
+                           desc="co-simulation (pipelined)")
+            self._loop(t_end, recorder, wall0, bar)
+        except FMUError as exc:
+            err = {"error": str(exc), "failed_fmu": exc.fmu, "failed_time": exc.time}
+        except (Exception, KeyboardInterrupt) as exc:   # results so far are kept by the caller
+            what = "interrupted by the user" if isinstance(exc, KeyboardInterrupt) else f"master error: {exc!r}"
+            err = {"error": f"{what} at t = {self.t:.9g} s", "failed_time": self.t}
+        finally:
+            if bar is not None:
+                bar.close()
+            for s in self.slaves.values():
+                s.terminate()
+        rail = self.slaves["rail"]
+        if hasattr(rail, "step_async"):
+            self.step_wall["rail"] = rail.step_wall_s        # measured in the worker
+        t_end_done = recorder.times[-1] if recorder.times else self.t
+        return RunReport(t_end_done, self._done, _time.perf_counter() - wall0, dict(self.step_wall), self._done,
+                         init_wall_s=self._t_init, **err)
+
+    def _loop(self, t_end, recorder, wall0, bar):
+        rail, veh = self.slaves["rail"], self.slaves["vehicle"]
+        remote = hasattr(rail, "step_async")
+        h = self.h
+        n_steps = int(round((t_end - self.t) / h))
+        self.initialize(self.t, t_end)
+        self._t_init = _time.perf_counter() - wall0
+        for s in self.slaves.values():
+            s.io_wall_init_s = s.io_wall_s
+        self._refs()
+        recorder.attach(self.slaves)
+        self._group_reads(recorder)
+        t0 = t_rail = self.t
+        o = {k: rail.get_real(r) for k, r in self._rail_out.items()}
+        o.update({k: rail.get_real(r) for k, r in self._rail_first.items()})   # not grouped: one extra read
+        rows = self._vehicle_rows(recorder)
+        self._record(recorder, t0, rows)
+
+        def rail_step(F):                  # start the rail's step from t_rail
+            if remote:
+                rail.step_async(t_rail, h, self._F_rail, F)
+            else:
+                rail.set_real(self._F_rail, F)
+                ts = _time.perf_counter()
+                rail.do_step(t_rail, h)
+                self.step_wall["rail"] += _time.perf_counter() - ts
+
+        u_start, u_free, C = o["u"], o["u_free"], o["C"]
+        v_start = np.zeros_like(u_start)
+        F_prev = None
+        for n in range(n_steps):
+            t = t0 + n * h
+            if n > 0:                      # the rail's step n − 1 runs while the vehicle takes step n
+                rail_step(F_prev)
+                u_end = u_free + C * F_prev                          # what the rail promised for t_n
+                u_free, C = o["u_free2"] + o["C2_lag1"] * F_prev, o["C2"]
+                v_start, u_start = (u_end - u_start) / h, u_end
+            for refs, x in zip(self._veh_in, (u_start, v_start, u_free, C)):
+                if refs is not None:
+                    veh.set_real(refs, x)
+            ts = _time.perf_counter()
+            veh.do_step(t, h)
+            self.step_wall["vehicle"] += _time.perf_counter() - ts
+            F_new = veh.get_real(self._F_veh)
+            rows_new = self._vehicle_rows(recorder)
+            if n > 0:
+                if remote:
+                    rail.step_wait()
+                t_rail = t
+                o = {k: rail.get_real(r) for k, r in self._rail_out.items()}
+                self._done = n
+                self.t = t
+                if n % recorder.every == 0:
+                    self._record(recorder, t, rows)
+            F_prev, rows = F_new, rows_new
+            if bar is not None and n % 500 == 499:
+                bar.update(500)
+        if n_steps > 0:                    # drain: the rail's last step
+            rail_step(F_prev)
+            if remote:
+                rail.step_wait()
+            self._done = n_steps
+            self.t = t0 + n_steps * h
+            if n_steps % recorder.every == 0:
+                self._record(recorder, self.t, rows)
