@@ -125,7 +125,7 @@ class MetroTrain(ModelSlave):
         self._F[:] = m.F.tolist()
         self._F_mean[:] = m.F_mean.tolist()
         self._z[:] = m.z_wheel.tolist()
-        self._lost[:] = [1.0 if x else 0.0 for x in m.contact_lost]
+        self._lost[:] = m.contact_lost.astype(float).tolist()
         self._acc[:] = m.car_accelerations().ravel().tolist()
 
     # -- FMI -------------------------------------------------------------------------------------

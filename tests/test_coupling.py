@@ -67,20 +67,22 @@ def _monolithic(case, n_steps):
 
 
 def test_default_coupling_matches_monolithic(tmp_path):
-    # The case default: Gauss-Seidel with the rail's interface model (implicit contact in the
-    # vehicle FMU) at 1e-4 s, one car, ISO 3095 limit roughness, 0.2 s from static equilibrium.
+    # The case default: pipelined Gauss-Seidel with the rail's interface model (implicit contact
+    # in the vehicle FMU; the rail in a worker process, one step behind the vehicle) at 1e-4 s,
+    # one car, ISO 3095 limit roughness, 0.2 s from static equilibrium.
     # Compared: the force the rail carries over each step (vehicle F_mean; monolithic F_rail, the
     # trapezoidal mean (F_k + F_k+1)/2, the same quantity when h <= solver.h_max = 1e-4 s).
     # Criterion of issue 6: rms error <= 1 % of the rms dynamic force over t >= 0.05 s (the
     # first 0.05 s excluded only so the window is not dominated by the start). Measured 0.019 %
     # with the rail FMU on the plain convolution (bench/bench_coupling.py: 0.021 % over 0.5 s),
     # 0.033 % on the first ExpTailConvolution (its tail fit is not the monolithic's plain
-    # convolution), 0.10 % on the current one (8 ms exact + 16 poles; bench over 0.6 s);
-    # the rest is the interface model's omission of the other wheels' force changes in a step.
+    # convolution), 0.10 % on the current one (8 ms exact + 16 poles; bench over 0.6 s), the
+    # same with the pipelined algorithm; the rest is the interface model's omission of the other
+    # wheels' force changes in a step.
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
     res = run_simulation(case, tmp_path / "run", progress=False)
     assert res.report.error is None
-    assert res.summary["algorithm"] == "gauss-seidel" and res.summary["interface_model"]
+    assert res.summary["algorithm"] == "pipelined" and res.summary["interface_model"]
     n = int(round(0.2 / 1e-4))
     F0, out, F_static = _monolithic(case, n)
     cols = res.columns
@@ -95,32 +97,27 @@ def test_default_coupling_matches_monolithic(tmp_path):
     assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
-def test_pipelined_coupling_matches_monolithic_and_gauss_seidel(tmp_path):
-    # The pipelined algorithm (railcosim.pipelined: the vehicle's step n beside the rail's step
-    # n - 1, the rail in a worker process) on the case of the test above. References: the
-    # monolithic solver (criterion of issue 6: within 1 % of the rms dynamic force; measured
-    # 0.10 %, the same as sequential Gauss-Seidel), and sequential Gauss-Seidel with the
-    # interface model: they differ only by the other wheels' lag-0 and lag-1 kernels acting on
-    # their force of the step before (measured 0.002 %; bound 0.05 %). The same algorithm with
-    # the rail in this process (the same arithmetic, sequentially) gives identical results.csv.
+def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path):
+    # The pipelined algorithm (railcosim.pipelined; the default, checked against the monolithic
+    # solver above) against sequential Gauss-Seidel with the interface model on the same case:
+    # they differ only by the other wheels' lag-0 and lag-1 kernels acting on their force of the
+    # step before (measured 0.002 % of the rms dynamic force; bound 0.05 %). The rail's recorded
+    # outputs are its own (not the promises made to the vehicle): within 1e-3 of Gauss-Seidel's.
+    # With the rail in this process (the same arithmetic, sequentially) results.csv is identical.
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
     fmus = tmp_path / "fmus"
     pipe = run_simulation(case, tmp_path / "pipe", progress=False, algorithm="pipelined", fmu_dir=fmus)
     gs = run_simulation(case, tmp_path / "gs", progress=False, algorithm="gauss-seidel", fmu_dir=fmus)
     assert pipe.report.error is None and pipe.summary["algorithm"] == "pipelined"
-    n = int(round(0.2 / 1e-4))
-    F0, out, F_static = _monolithic(case, n)
     F_pipe = np.array([pipe.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
     F_gs = np.array([gs.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
-    assert F_pipe.shape == (n + 1, 4)
-    np.testing.assert_allclose(pipe.columns["time_s"][1:], out["t_s"], rtol=0, atol=1e-12)
-    sel = out["t_s"] >= 0.05
-    dyn = np.sqrt(np.mean((out["F_rail_N"][sel] - F_static) ** 2))
-    err = np.sqrt(np.mean((F_pipe[1:][sel] - out["F_rail_N"][sel]) ** 2)) / dyn
-    assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
-    diff = np.sqrt(np.mean((F_pipe[1:][sel] - F_gs[1:][sel]) ** 2)) / dyn
+    assert F_pipe.shape == F_gs.shape == (int(round(0.2 / 1e-4)) + 1, 4)
+    np.testing.assert_allclose(pipe.columns["time_s"], gs.columns["time_s"], rtol=0, atol=1e-12)
+    sel = gs.columns["time_s"] >= 0.05
+    dyn = np.sqrt(np.mean((F_gs[sel] - F_gs[0]) ** 2))
+    assert dyn > 500.0
+    diff = np.sqrt(np.mean((F_pipe[sel] - F_gs[sel]) ** 2)) / dyn
     assert diff < 5e-4, f"pipelined vs Gauss-Seidel {100 * diff:.4f} % of the dynamic force"
-    # the recorded rail outputs are the rail's own (not the promises): obs and u at every step
     assert np.ptp(pipe.columns["obs_a_m_per_s2"]) > 0
     np.testing.assert_allclose(pipe.columns["u_rail_1_m"], gs.columns["u_rail_1_m"], rtol=1e-3)
     local = run_simulation(case, tmp_path / "local", progress=False, algorithm="pipelined", fmu_dir=fmus,
@@ -128,7 +125,7 @@ def test_pipelined_coupling_matches_monolithic_and_gauss_seidel(tmp_path):
     assert local.report.error is None
     assert (tmp_path / "local" / "results.csv").read_text() == (tmp_path / "pipe" / "results.csv").read_text()
     split = pipe.summary["wall_split_s"]
-    assert "rail.doStep (worker process, in parallel)" in split and split["rail.doStep (worker process, in parallel)"] > 0
+    assert split["rail.doStep (worker process, in parallel)"] > 0
 
 
 def test_rail_in_a_worker_process_reports_its_failures(tmp_path):
@@ -172,6 +169,7 @@ def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, mon
     from railcosim.fmi import Slave
 
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.03)
+    case["simulation"]["algorithm"] = "gauss-seidel"      # the sequential master's grouped reads
     run_simulation(case, tmp_path / "grouped", progress=False)
     monkeypatch.setattr(Slave, "group_reads", lambda self, ref_lists: None)
     monkeypatch.setenv("CURVEDRAIL_FMI_PLANS", "0")

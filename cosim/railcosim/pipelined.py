@@ -48,24 +48,52 @@ class PipelinedMaster(Master):
         self._F_veh = v.refs(q["force"])
         self._F_rail = r.refs(q["rail_force"])
         self._rail_first = {k: r.refs(q[k]) for k in ("u_free", "C")}      # read once, for the first step
-        self._rail_out = {k: r.refs(q[k]) for k in ("u", "u_free2", "C2_lag1", "C2")}   # after every step
-        self._veh_in = [v.refs(q[k]) if q.get(k) else None for k in ("u_rail", "v_rail", "u_rail_free", "C_rail")]
+        # read after every step, in this order: [u | u_free2 | C2_lag1 | C2]
+        self._rail_out = np.concatenate([r.refs(q[k]) for k in ("u", "u_free2", "C2_lag1", "C2")])
+        use = [k for k in ("u_rail", "v_rail", "u_rail_free", "C_rail") if q.get(k)]
+        self._veh_in_refs = np.concatenate([v.refs(q[k]) for k in use])   # one setReal per step
+        self._veh_in_use = [k in use for k in ("u_rail", "v_rail", "u_rail_free", "C_rail")]
 
     def _group_reads(self, recorder: Recorder):
-        rec = {s.name: [] for s in self.slaves.values()}
+        """One read per FMU and step: the rail's [outputs above | its recorded outputs] (its recorded
+        inputs F[i] are the forces the master sent: not read back), the vehicle's [force |
+        recorded]; the recorded row is gathered from [rail read | F sent] and the vehicle read."""
+        rail, veh, n = self.slaves["rail"], self.slaves["vehicle"], len(self._F_rail)
+        F_pos = {x: k for k, x in enumerate(self._F_rail.tolist())}
+        rail_read, veh_read = list(self._rail_out.tolist()), list(self._F_veh.tolist())
+        plan = []
         for s, refs, _ in recorder._plan:
-            rec[s.name].append(refs)
-        self.slaves["rail"].group_reads(list(self._rail_out.values()) + rec["rail"])
-        self.slaves["vehicle"].group_reads([self._F_veh] + rec["vehicle"])
+            if s is rail:
+                idx = []
+                for x in refs.tolist():
+                    if x in F_pos:
+                        idx.append(-n + F_pos[x])      # from the forces sent (appended at the end)
+                    else:
+                        if x not in rail_read:
+                            rail_read.append(x)
+                        idx.append(rail_read.index(x))
+                plan.append(("rail", idx))
+            else:
+                for x in refs.tolist():
+                    if x not in veh_read:
+                        veh_read.append(x)
+                plan.append(("vehicle", [veh_read.index(x) for x in refs.tolist()]))
+        self._rail_read = np.array(rail_read, dtype=np.uint32)
+        self._veh_read = np.array(veh_read, dtype=np.uint32)
+        rail.group_reads([self._rail_read])
+        veh.group_reads([self._veh_read])
+        n_r = len(rail_read)
+        self._rec_rail = np.array([i if i >= 0 else n_r + n + i for k, idx in plan if k == "rail" for i in idx],
+                                  dtype=np.intp)
+        self._rec_veh = np.array([i for k, idx in plan if k == "vehicle" for i in idx], dtype=np.intp)
+        self._rec_order = [k for k, _ in plan]
+        if self._rec_order != sorted(self._rec_order, key=("rail", "vehicle").index):
+            raise ValueError("the recorder must list the rail's variables before the vehicle's")
 
-    def _record(self, recorder: Recorder, t: float, vehicle_rows: dict):
-        vals = [vehicle_rows[id(refs)] if s.name == "vehicle" else s.get_real(refs) for s, refs, _ in recorder._plan]
+    def _record(self, recorder: Recorder, t: float, rail_vals: np.ndarray, F_sent: np.ndarray, veh_vals: np.ndarray):
         recorder.times.append(t)
-        recorder.rows.append(np.concatenate(vals) if vals else np.zeros(0))
-
-    def _vehicle_rows(self, recorder):
-        v = self.slaves["vehicle"]
-        return {id(refs): v.get_real(refs) for s, refs, _ in recorder._plan if s is v}
+        recorder.rows.append(np.concatenate((np.concatenate((rail_vals, F_sent))[self._rec_rail],
+                                             veh_vals[self._rec_veh])))
 
     def run(self, t_end: float, recorder: Recorder, progress: bool = False) -> RunReport:
         """Initialise, step to t_end, record; on an FMU failure stop and report it (results kept)."""
@@ -109,10 +137,12 @@ class PipelinedMaster(Master):
         recorder.attach(self.slaves)
         self._group_reads(recorder)
         t0 = t_rail = self.t
-        o = {k: rail.get_real(r) for k, r in self._rail_out.items()}
-        o.update({k: rail.get_real(r) for k, r in self._rail_first.items()})   # not grouped: one extra read
-        rows = self._vehicle_rows(recorder)
-        self._record(recorder, t0, rows)
+        n_w = len(self._F_rail)
+        rail_vals = rail.get_real(self._rail_read)
+        F_sent = rail.get_real(self._F_rail)              # the static forces of initialisation
+        first = {k: rail.get_real(r) for k, r in self._rail_first.items()}
+        veh_vals = veh.get_real(self._veh_read)
+        self._record(recorder, t0, rail_vals, F_sent, veh_vals)
 
         def rail_step(F):                  # start the rail's step from t_rail
             if remote:
@@ -123,7 +153,7 @@ class PipelinedMaster(Master):
                 rail.do_step(t_rail, h)
                 self.step_wall["rail"] += _time.perf_counter() - ts
 
-        u_start, u_free, C = o["u"], o["u_free"], o["C"]
+        u_start, u_free, C = rail_vals[:n_w], first["u_free"], first["C"]
         v_start = np.zeros_like(u_start)
         F_prev = None
         for n in range(n_steps):
@@ -131,26 +161,34 @@ class PipelinedMaster(Master):
             if n > 0:                      # the rail's step n − 1 runs while the vehicle takes step n
                 rail_step(F_prev)
                 u_end = u_free + C * F_prev                          # what the rail promised for t_n
-                u_free, C = o["u_free2"] + o["C2_lag1"] * F_prev, o["C2"]
+                u_free = rail_vals[n_w:2 * n_w] + rail_vals[2 * n_w:3 * n_w] * F_prev
+                C = rail_vals[3 * n_w:4 * n_w]
                 v_start, u_start = (u_end - u_start) / h, u_end
-            for refs, x in zip(self._veh_in, (u_start, v_start, u_free, C)):
-                if refs is not None:
-                    veh.set_real(refs, x)
+            veh.set_real(self._veh_in_refs, np.concatenate([x for x, use in zip((u_start, v_start, u_free, C),
+                                                                               self._veh_in_use) if use]))
             ts = _time.perf_counter()
-            veh.do_step(t, h)
+            try:
+                veh.do_step(t, h)
+            except FMUError:               # keep the rail's step in flight: both reached t_n
+                if n > 0:
+                    if remote:
+                        rail.step_wait()
+                    self._done, self.t = n, t
+                    if n % recorder.every == 0:
+                        self._record(recorder, t, rail.get_real(self._rail_read), F_prev, veh_vals)
+                raise
             self.step_wall["vehicle"] += _time.perf_counter() - ts
-            F_new = veh.get_real(self._F_veh)
-            rows_new = self._vehicle_rows(recorder)
+            veh_new = veh.get_real(self._veh_read)
             if n > 0:
                 if remote:
                     rail.step_wait()
                 t_rail = t
-                o = {k: rail.get_real(r) for k, r in self._rail_out.items()}
+                rail_vals = rail.get_real(self._rail_read)
                 self._done = n
                 self.t = t
                 if n % recorder.every == 0:
-                    self._record(recorder, t, rows)
-            F_prev, rows = F_new, rows_new
+                    self._record(recorder, t, rail_vals, F_prev, veh_vals)
+            F_prev, veh_vals = veh_new[:n_w], veh_new
             if bar is not None and n % 500 == 499:
                 bar.update(500)
         if n_steps > 0:                    # drain: the rail's last step
@@ -160,4 +198,4 @@ class PipelinedMaster(Master):
             self._done = n_steps
             self.t = t0 + n_steps * h
             if n_steps % recorder.every == 0:
-                self._record(recorder, self.t, rows)
+                self._record(recorder, self.t, rail.get_real(self._rail_read), F_prev, veh_vals)

@@ -175,12 +175,24 @@ def _n_wheels(slave: Slave) -> int:
     return sum(1 for name in slave.vrs if name.startswith("F[") and name.endswith("]"))
 
 
-def _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, rail_process):
-    """The pipelined algorithm's master; the rail FMU in a worker process if ``rail_process``."""
+def vehicle_substep_parameters(vehicle, h: float) -> dict:
+    """With the interface model the vehicle must take the communication step in one substep (the
+    rail's promise is for the mean force of the whole step; with several substeps the coupling
+    error grows from 0.4 % to 22 % at 2e-4 s, bench/coupling_table.md): for a step longer than the
+    vehicle FMU's default solver.h_max, set solver.h_max = h."""
+    var = vehicle.variables.get("solver.h_max")
+    if var is None or var.start is None or h <= float(var.start) * (1.0 + 1e-9):
+        return {}
+    return {"vehicle": {"solver.h_max": h}}
+
+
+def _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, params=None):
+    """The pipelined algorithm's master (``rail``: a RemoteSlave to run the rail in a worker process)."""
     from .pipelined import PipelinedMaster
 
     need = [f"{q}[{i}]" for q in ("u_free2", "C2_lag1", "C2") for i in range(1, n + 1)]
     if not use_interface or any(x not in rail.vrs for x in need):
+        rail.terminate()
         raise cases.ParameterError("simulation.algorithm = 'pipelined' is invalid here: it needs the rail's interface "
                                    "model (u_free2[i], C2_lag1[i], C2[i]) and a vehicle with the interface inputs "
                                    "(coupling.mapping interface_displacement, interface_compliance)")
@@ -191,10 +203,7 @@ def _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, rail_pro
              "u_rail_free": [mapping["interface_displacement"].format(i=i) for i in wheels],
              "C_rail": [mapping["interface_compliance"].format(i=i) for i in wheels]}
     roles.update({q: [f"{q}[{i}]" for i in wheels] for q in ("u", "u_free", "C", "u_free2", "C2_lag1", "C2")})
-    if rail_process:
-        from .remote import RemoteSlave
-        rail = RemoteSlave.load("rail", rail.path, rail.unzip_dir)
-    return PipelinedMaster({"rail": rail, "vehicle": vehicle}, con, roles, step=h)
+    return PipelinedMaster({"rail": rail, "vehicle": vehicle}, con, roles, step=h, parameters=params)
 
 
 def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step: float | None = None,
@@ -226,19 +235,24 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         if not paths["vehicle"].is_file():
             raise cases.ParameterError(f"coupling.vehicle_fmu = {own!r} is invalid: no such file")
     unpacked = out_dir / "fmus" / "unpacked"      # extracted here, not in a system temp folder
-    rail = Slave.load("rail", paths["rail"], str(unpacked / "rail"))
+    if algorithm == "pipelined" and rail_process:   # the rail in its worker process (which extracts it)
+        from .remote import RemoteSlave
+        rail = RemoteSlave.load("rail", paths["rail"], str(unpacked / "rail"))
+    else:
+        rail = Slave.load("rail", paths["rail"], str(unpacked / "rail"))
     vehicle = Slave.load("vehicle", paths["vehicle"], str(unpacked / "vehicle"))
     n = _n_wheels(rail)
     mapping = coupling_mapping(case, vehicle)
     use_interface = interface if interface is not None else bool(sim.get("interface", True))
     use_interface = use_interface and bool(mapping["interface_displacement"]) and bool(mapping["interface_compliance"])
     con = connections(rail, vehicle, n, use_interface, mapping)
+    params = vehicle_substep_parameters(vehicle, h) if use_interface else {}
     if algorithm == "pipelined":
-        master = _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, rail_process)
+        master = _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, params)
         rail = master.slaves["rail"]
     else:
         master = Master({"rail": rail, "vehicle": vehicle}, con, order=["vehicle", "rail"],
-                        init_order=["rail", "vehicle"], algorithm=algorithm, step=h)
+                        init_order=["rail", "vehicle"], algorithm=algorithm, step=h, parameters=params)
     every = int(record_every or sim.get("record_every", 1))
     rec_vars = ([("rail", f"u[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
                 + [("rail", "obs.u"), ("rail", "obs.v"), ("rail", "obs.a")]

@@ -299,7 +299,9 @@ def run_point(point: dict, *tables) -> dict:
             for name in missing:
                 stack.enter_context(table_lock(cache, name))
             ensure_fmus(case, out / "fmus")
-        res = run_simulation(case, out, progress=False, fmu_dir=out / "fmus")
+        # rail_process=False: the sweep already keeps every core busy with points, so the pipelined
+        # algorithm runs its two FMUs in this process (sequentially: the same numbers)
+        res = run_simulation(case, out, progress=False, fmu_dir=out / "fmus", rail_process=False)
         summary = {k: v for k, v in res.summary.items()}
         rec["summary"] = summary
         if res.report.error:

@@ -222,9 +222,16 @@ class TrainModel:
         return self.model.wheel_positions(self.s_front + self.speed * t)
 
     def roughness_at(self, t: float) -> np.ndarray:
-        if self.roughness is None:
-            return np.zeros(self.n_wheels)
-        return np.asarray(self.roughness(self.wheel_positions(t)), float)
+        """Roughness under every wheel at time t (m; the last two evaluations are kept: a step
+        asks for its end, and the next step for the same time as its start)."""
+        memo = getattr(self, "_r_memo", ())
+        for t_m, r in memo:
+            if t_m == t:
+                return r.copy()
+        r = (np.zeros(self.n_wheels) if self.roughness is None
+             else np.asarray(self.roughness(self.wheel_positions(t)), float))
+        self._r_memo = (memo[-1], (t, r)) if memo else ((t, r),)
+        return r.copy()
 
     def _wheels(self, name, a) -> np.ndarray:
         if type(a) is list and len(a) == self.n_wheels and math.isfinite(sum(a)):   # the FMU's inputs
