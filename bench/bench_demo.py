@@ -4,11 +4,14 @@ with the wall time split into the rail FMU's doStep, the vehicle FMU's doStep, t
 itself (initialisation, bookkeeping: the rest). The split is the one results.json records as
 summary.wall_split_s for every run.
 
-Run: PYTHONPATH=fmu_src:cosim python bench/bench_demo.py [duration_s]   (default: the whole demo,
-9.51 s simulated, about 1 min; FMUs built into a temporary folder, Green's functions cached)
+Run: PYTHONPATH=fmu_src:cosim python bench/bench_demo.py [duration_s] [--step S] [--algorithm A]
+(default: the whole demo, 9.51 s simulated, about 1 min; FMUs built into a temporary folder,
+Green's functions cached). With the pipelined algorithm (the default) the rail FMU runs in a
+worker process beside the master: its doStep and getReal/setReal are listed apart, and the
+master's rest includes waiting for it.
 Target (issue 6): real-time factor <= 1.
 """
-import sys
+import argparse
 import tempfile
 import time
 from pathlib import Path
@@ -17,11 +20,12 @@ from railcosim import cases
 from railcosim.simulate import run_simulation
 
 
-def main(duration=None):
+def main(duration=None, step=None, algorithm=None):
     case = cases.load_case("metro_r400")
     with tempfile.TemporaryDirectory(prefix="bench_demo_") as tmp:
         t0 = time.perf_counter()
-        res = run_simulation(case, Path(tmp) / "demo", duration=duration, progress=False)
+        res = run_simulation(case, Path(tmp) / "demo", duration=duration, progress=False, step=step,
+                             algorithm=algorithm)
         total = time.perf_counter() - t0
         log = (Path(tmp) / "demo" / "fmu_log.txt").read_text()
     s = res.summary
@@ -38,4 +42,9 @@ def main(duration=None):
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else None)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("duration", type=float, nargs="?", default=None, help="simulated time (s); default: the demo's")
+    ap.add_argument("--step", type=float, default=None, help="communication step (s); default: the case's 1e-4")
+    ap.add_argument("--algorithm", default=None, help="coupling algorithm; default: the case's (pipelined)")
+    a = ap.parse_args()
+    main(a.duration, a.step, a.algorithm)

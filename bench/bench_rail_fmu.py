@@ -5,7 +5,9 @@ get_real/set_real by precomputed plans),
 i.e. the FMI + pythonfmu overhead alone. Also the initialisation time of the
 rail FMU with its shipped Green's function cache (target < 2 s).
 
-Run: PYTHONPATH=fmu_src:cosim python bench/bench_rail_fmu.py [n_steps]
+Run: PYTHONPATH=fmu_src:cosim python bench/bench_rail_fmu.py [n_steps]   (default 20000: 2 s of
+the metro pass-by, over which the first car's wheels pass the observation point; the rail's
+blocks follow the train, so the observer's cost as wheels come into its range is included)
 Target: physics time (rail - empty) no larger than the FMI overhead (empty), ratio <= 2.
 """
 import sys
@@ -96,7 +98,7 @@ def loop(s, vr, n, h, n_steps, F0):
     return (time.perf_counter() - t0) / n_steps
 
 
-def main(n_steps=5000):
+def main(n_steps=20000):
     from railcosim.fmus import build_fmus
 
     h = 1e-4
@@ -137,4 +139,4 @@ def main(n_steps=5000):
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 5000)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 20000)
