@@ -18,30 +18,26 @@ def exp_tail_step(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, t
     ahead). Writes the displacement at the end of the step into u and returns the new head."""
     n, S = rows.shape
     P = z.shape[0]
-    bs = np.empty(P, dtype=np.complex128)
-    os_ = np.empty(P, dtype=np.complex128)
+    width = hot.shape[1] if tail else fine
+    acc = np.empty(hot.shape[1])        # Σ_s F_s row_s: [exact part | β F | −β z^mem F as (re, im) pairs]
     for i in range(n):
-        for p in range(P):
-            bs[p] = 0.0
-            os_[p] = 0.0
+        acc[:width] = 0.0
         for s in range(S):
             r = rows[i, s]
             if r == zero_row:
                 continue
             Fs = F[slot_src[i, s]]
             row = hot[r]
-            for m in range(fine):
-                buf[i, h + m] += Fs * row[m]
-            if tail:
-                for p in range(P):
-                    bs[p] += Fs * complex(row[fine + 2 * p], row[fine + 2 * p + 1])
-                    os_[p] += Fs * complex(row[fine + 2 * P + 2 * p], row[fine + 2 * P + 2 * p + 1])
+            for j in range(width):      # one contiguous loop over the row
+                acc[j] += Fs * row[j]
+        for m in range(fine):
+            buf[i, h + m] += acc[m]
         ui = buf[i, h]
         if tail:
             for p in range(P):
-                y = Y[i, p] * z[p] + bs[p] + Y_out[i, p]
+                y = Y[i, p] * z[p] + complex(acc[fine + 2 * p], acc[fine + 2 * p + 1]) + Y_out[i, p]
                 Y[i, p] = y
-                Y_out[i, p] = os_[p]
+                Y_out[i, p] = complex(acc[fine + 2 * P + 2 * p], acc[fine + 2 * P + 2 * p + 1])
                 ui += y.real
         u[i] = ui
     if h + 1 == fine:                   # shift the exact part back to column 0
@@ -59,6 +55,7 @@ def observer_step(x0, order, F, c, lo, hi, K, buf, h):
     step) add their Catmull–Rom blend of the kernel rows K to the future displacement ``buf``
     (columns h .. h + mem − 1). Returns the displacement at the end of the step (column h)."""
     mem = K.shape[1]
+    acc = np.zeros(mem)                 # the wheels' sum, added to buf once (a local array: vectorised)
     for j in range(lo, hi):
         x = x0[j] - c
         i = int(x)
@@ -70,7 +67,9 @@ def observer_step(x0, order, F, c, lo, hi, K, buf, h):
         w3 = f * (t - 1.0) * t * t
         r0, r1, r2, r3 = K[i - 1], K[i], K[i + 1], K[i + 2]
         for m in range(mem):
-            buf[h + m] += w0 * r0[m] + w1 * r1[m] + w2 * r2[m] + w3 * r3[m]
+            acc[m] += w0 * r0[m] + w1 * r1[m] + w2 * r2[m] + w3 * r3[m]
+    for m in range(mem):
+        buf[h + m] += acc[m]
     return buf[h]
 
 
