@@ -16,11 +16,25 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from railcosim import cases
 from railcosim.simulate import run_simulation
 
 
+def machine_reference() -> float:
+    """Wall time (s) of a fixed small-array numpy loop: the speed of this machine right now (shared
+    virtual machines drift by 50 % over an hour), to compare real-time factors between runs."""
+    a, b = np.random.default_rng(0).random(24), np.random.default_rng(1).random((24, 24))
+    t = time.perf_counter()
+    for _ in range(200_000):
+        a = b @ a
+        a /= a.sum()
+    return time.perf_counter() - t
+
+
 def main(duration=None, step=None, algorithm=None):
+    ref0 = machine_reference()
     case = cases.load_case("metro_r400")
     with tempfile.TemporaryDirectory(prefix="bench_demo_") as tmp:
         t0 = time.perf_counter()
@@ -39,6 +53,10 @@ def main(duration=None, step=None, algorithm=None):
     for line in log.splitlines():
         if "engine:" in line or "contact substeps" in line:
             print("  " + line.split("] ", 1)[-1][:160])
+    ref1 = machine_reference()
+    print(f"  machine reference (a fixed numpy loop) before/after: {ref0:.2f} / {ref1:.2f} s "
+          f"(0.78 s on this 2-core machine when quiet: scale the real-time factor by 0.78 / reference "
+          f"to compare runs)")
 
 
 if __name__ == "__main__":
