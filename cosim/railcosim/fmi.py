@@ -39,6 +39,18 @@ class FMUError(RuntimeError):
         super().__init__(f"FMU '{fmu}' failed in {call} at t = {time:.9g} s ({status}): {tail}")
 
 
+def union_of(ref_lists):
+    """(union, index): the value references of all lists, each once (first-seen order), and per
+    list (by its bytes) the positions of its references in the union."""
+    ref_lists = [np.asarray(refs, dtype=np.uint32) for refs in ref_lists]
+    pos = {}
+    for refs in ref_lists:
+        for r in refs.tolist():
+            pos.setdefault(r, len(pos))
+    index = {refs.tobytes(): np.array([pos[r] for r in refs.tolist()], dtype=np.intp) for refs in ref_lists}
+    return np.array(list(pos), dtype=np.uint32), index
+
+
 @dataclass
 class Slave:
     """One FMU instance. ``name`` is the instance name used in messages and result columns."""
@@ -144,14 +156,7 @@ class Slave:
         """Declare the lists of value references the master reads from this FMU. Between two calls
         that may change the FMU (doStep, setReal, setFMUstate, ...) they are then served by one
         fmi2GetReal of their union: one pythonfmu call costs some 10-20 µs whatever its length."""
-        ref_lists = [np.asarray(refs, dtype=np.uint32) for refs in ref_lists]
-        pos = {}
-        for refs in ref_lists:
-            for r in refs.tolist():
-                pos.setdefault(r, len(pos))
-        self._group = np.array(list(pos), dtype=np.uint32)
-        self._group_index = {refs.tobytes(): np.array([pos[r] for r in refs.tolist()], dtype=np.intp)
-                             for refs in ref_lists}
+        self._group, self._group_index = union_of(ref_lists)
         self._group_values = None
 
     def get_real(self, refs) -> np.ndarray:

@@ -12,6 +12,9 @@ steps. A step from t to t + h, per algorithm:
 - ``iterative``: Gauss–Seidel repeated on the same step with rollback through the FMU state until
   the coupling inputs change by less than ``tol`` (relative), at most ``max_iter`` times.
 
+(``railcosim.pipelined`` adds ``pipelined``: Gauss–Seidel with the interface model, the rail one
+step behind the vehicle in a worker process.)
+
 For the wheel–rail pair the order is (vehicle, rail): the vehicle steps on the rail state at t and
 outputs the mean contact force over the step, which the rail then applies over the same step.
 Connecting the rail's interface model (u_free, C) to the vehicle makes Gauss–Seidel implicit in the

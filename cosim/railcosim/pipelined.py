@@ -120,8 +120,7 @@ class PipelinedMaster(Master):
         rail = self.slaves["rail"]
         if hasattr(rail, "step_async"):
             self.step_wall["rail"] = rail.step_wall_s        # measured in the worker
-        t_end_done = recorder.times[-1] if recorder.times else self.t
-        return RunReport(t_end_done, self._done, _time.perf_counter() - wall0, dict(self.step_wall), self._done,
+        return RunReport(self.t, self._done, _time.perf_counter() - wall0, dict(self.step_wall), self._done,
                          init_wall_s=self._t_init, **err)
 
     def _loop(self, t_end, recorder, wall0, bar):

@@ -2,14 +2,15 @@
 
 Python FMUs (pythonfmu) run inside their host's interpreter and hold its global interpreter lock,
 so two of them in one process never run at the same time. :class:`RemoteSlave` loads the FMU with
-fmpy in a child process (``spawn``) and forwards every call over a pipe; the pipelined algorithm
+fmpy in a child process (``python -m railcosim.remote`` on one end of a socket pair; off POSIX,
+multiprocessing's spawn) and forwards every call to it; the pipelined algorithm
 (:mod:`railcosim.pipelined`) starts the FMU's step with :meth:`RemoteSlave.step_async` and
 collects its outputs with :meth:`RemoteSlave.step_wait` while the other FMU steps in the master's
 process, on the other core.
 
 Messages are pickled tuples; the step's inputs and outputs travel as float64 bytes. Both sides
-poll the pipe for a short while before they block on it (a blocked process takes tens of µs to
-wake up; a step takes about 100 µs). An FMU failure in the worker comes back as the same
+poll the connection for 2 ms (``CURVEDRAIL_SPIN_S``) before they block on it (a blocked process
+takes tens of µs to wake up; a step takes about 100 µs). An FMU failure in the worker comes back as the same
 :class:`FMUError` (FMU, call, time, status, log); a worker that dies is reported as a failure of
 its FMU with its exit code.
 """
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from .fmi import FMUError
+from .fmi import FMUError, Slave, union_of
 
 _SPIN_S = float(os.environ.get("CURVEDRAIL_SPIN_S", "2e-3"))   # poll this long before blocking on the pipe
 
@@ -79,10 +80,7 @@ def _error(exc) -> tuple:
 
 def _serve(conn, name: str, path: str, unzip_dir: str | None):
     """Worker process: load the FMU and execute the master's messages until 'quit'."""
-    from .fmi import Slave
-
     conn = _Channel(conn)
-
     try:
         s = Slave.load(name, Path(path), unzip_dir)
     except BaseException as exc:  # noqa: BLE001 - reported to the master
@@ -252,11 +250,7 @@ class RemoteSlave:
         self._method("instantiate", logging)
         return self
 
-    def refs(self, names) -> np.ndarray:
-        missing = [n for n in names if n not in self.vrs]
-        if missing:
-            raise KeyError(f"FMU '{self.name}' has no variable(s) {missing[:5]}")
-        return np.array([self.vrs[n] for n in names], dtype=np.uint32)
+    refs = Slave.refs
 
     def set(self, names, values):
         self._cache = None
@@ -265,12 +259,7 @@ class RemoteSlave:
     def group_reads(self, ref_lists):
         """As Slave.group_reads; the union is also what step_async's reply carries."""
         ref_lists = [np.asarray(r, dtype=np.uint32) for r in ref_lists]
-        pos = {}
-        for r in ref_lists:
-            for x in r.tolist():
-                pos.setdefault(x, len(pos))
-        self._group = np.array(list(pos), dtype=np.uint32)
-        self._cache_index = {r.tobytes(): np.array([pos[x] for x in r.tolist()], dtype=np.intp) for r in ref_lists}
+        self._group, self._cache_index = union_of(ref_lists)
         self._cache, self._step_key = None, None
         self._method("group_reads", ref_lists)
 
@@ -351,6 +340,4 @@ class RemoteSlave:
 
 if __name__ == "__main__":       # the worker: python -m railcosim.remote FD NAME PATH UNZIP_DIR
     _fd, _name, _path, _unzip = sys.argv[1:5]
-    if os.environ.get("CURVEDRAIL_PIN"):
-        os.sched_setaffinity(0, {int(os.environ["CURVEDRAIL_PIN"])})
     _serve(Connection(int(_fd)), _name, _path, _unzip or None)
