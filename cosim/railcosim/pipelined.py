@@ -183,6 +183,9 @@ class PipelinedMaster(Master):
                     rail.step_wait()
                 t_rail = t
                 rail_vals = rail.get_real(self._rail_read)
+                if n == 1 and not np.all(rail_vals[3 * n_w:4 * n_w] > 0.0):
+                    raise ValueError(f"the rail's two-step interface model is zero after a step of {h!r} s: the "
+                                     "pipelined algorithm needs a communication step of one internal step of the rail")
                 self._done = n
                 self.t = t
                 if n % recorder.every == 0:
