@@ -294,9 +294,12 @@ class TrainModel:
         u(t + h), each a full vehicle step restarted from the state at t, until the rail
         displacement changes by less than tol_u (m). Returns F at t + h.
         """
-        u0 = self._wheels("u_rail", u_rail)
-        uf = self._wheels("u_rail_free", u_free)
-        Cr = self._wheels("C_rail", C)
+        n = self.n_wheels
+        if (type(u_rail) is list and type(u_free) is list and type(C) is list and len(u_rail) == len(u_free) == len(C) == n
+                and math.isfinite(sum(u_rail) + sum(u_free) + sum(C))):        # the FMU's inputs: one conversion
+            u0, uf, Cr = np.array((u_rail, u_free, C), float)
+        else:
+            u0, uf, Cr = self._wheels("u_rail", u_rail), self._wheels("u_rail_free", u_free), self._wheels("C_rail", C)
         itg = self.integrator
         if h <= self.h_max * (1.0 + 1e-9):    # one substep, all wheels in contact: the rail in the Newton
             F0 = itg.F
