@@ -128,6 +128,22 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path):
     assert split["rail.doStep (worker process, in parallel)"] > 0
 
 
+def test_pipelined_default_without_interface_model_runs_gauss_seidel(tmp_path):
+    # The metro case's default algorithm is 'pipelined', which needs the interface model. A case
+    # that disconnects it (simulation.interface = false, or a vehicle FMU without the interface
+    # inputs) still runs, with sequential Gauss-Seidel and a note saying so; asking for
+    # 'pipelined' explicitly without it is an error that names the parameter.
+    from railcosim.cases import ParameterError
+
+    case = _case(dt=1e-4, duration=0.005)
+    case["simulation"]["interface"] = False
+    res = run_simulation(case, tmp_path / "run", progress=False, fmu_dir=tmp_path / "fmus")
+    assert res.report.error is None and res.summary["algorithm"] == "gauss-seidel"
+    assert "pipelined" in res.summary["algorithm_note"] and "note:" in res.summary_text()
+    with pytest.raises(ParameterError, match="simulation.algorithm = 'pipelined' is invalid"):
+        run_simulation(case, tmp_path / "run2", progress=False, fmu_dir=tmp_path / "fmus", algorithm="pipelined")
+
+
 def test_rail_in_a_worker_process_reports_its_failures(tmp_path):
     # RemoteSlave: an FMU failure in the worker comes back as the same FMUError (FMU, call, time,
     # status, the FMU's own message), the worker lives on for the next calls, and a worker that

@@ -39,6 +39,8 @@ class SimulationResult:
         lines = [f"results in {self.out_dir}"]
         if self.report.error:
             lines.append(f"STOPPED EARLY: {self.report.error}")
+        if s.get("algorithm_note"):
+            lines.append(f"note: {s['algorithm_note']}")
         lines += [
             f"simulated {s['t_end_s']:.3f} s in {s['wall_s']:.1f} s wall (real-time factor {s['real_time_factor']:.2f}), "
             f"{s['algorithm']} at {s['step_s']:g} s; wall time: "
@@ -215,6 +217,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     this one, sequentially: the same numbers)."""
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
     sim = dict(case.get("simulation", {}))
+    asked = algorithm
     algorithm = algorithm or sim.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise cases.ParameterError(f"simulation.algorithm = {algorithm!r} is invalid: must be one of {ALGORITHMS}")
@@ -235,16 +238,22 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         if not paths["vehicle"].is_file():
             raise cases.ParameterError(f"coupling.vehicle_fmu = {own!r} is invalid: no such file")
     unpacked = out_dir / "fmus" / "unpacked"      # extracted here, not in a system temp folder
+    vehicle = Slave.load("vehicle", paths["vehicle"], str(unpacked / "vehicle"))
+    mapping = coupling_mapping(case, vehicle)
+    use_interface = interface if interface is not None else bool(sim.get("interface", True))
+    use_interface = use_interface and bool(mapping["interface_displacement"]) and bool(mapping["interface_compliance"])
+    note = None
+    if algorithm == "pipelined" and not use_interface and asked is None:   # the case's default cannot run
+        algorithm = "gauss-seidel"
+        note = ("the case's algorithm 'pipelined' needs the rail's interface model connected to the vehicle "
+                "(coupling.mapping interface_displacement and interface_compliance, simulation.interface): "
+                "ran 'gauss-seidel'")
     if algorithm == "pipelined" and rail_process:   # the rail in its worker process (which extracts it)
         from .remote import RemoteSlave
         rail = RemoteSlave.load("rail", paths["rail"], str(unpacked / "rail"))
     else:
         rail = Slave.load("rail", paths["rail"], str(unpacked / "rail"))
-    vehicle = Slave.load("vehicle", paths["vehicle"], str(unpacked / "vehicle"))
     n = _n_wheels(rail)
-    mapping = coupling_mapping(case, vehicle)
-    use_interface = interface if interface is not None else bool(sim.get("interface", True))
-    use_interface = use_interface and bool(mapping["interface_displacement"]) and bool(mapping["interface_compliance"])
     con = connections(rail, vehicle, n, use_interface, mapping)
     params = vehicle_substep_parameters(vehicle, h) if use_interface else {}
     if algorithm == "pipelined":
@@ -267,6 +276,8 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
                                                  for line in master.slaves[name].log))
     summary = summarize(cols, case, h * every)
+    if note:
+        summary["algorithm_note"] = note
     summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
                     "algorithm": algorithm, "step_s": h, "interface_model": use_interface,
                     "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)})
