@@ -14,6 +14,7 @@ Run: PYTHONPATH=fmu_src:cosim pytest tests/test_coupling.py (about 1 min; builds
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,6 +143,27 @@ def test_pipelined_default_without_interface_model_runs_gauss_seidel(tmp_path):
     assert "pipelined" in res.summary["algorithm_note"] and "note:" in res.summary_text()
     with pytest.raises(ParameterError, match="simulation.algorithm = 'pipelined' is invalid"):
         run_simulation(case, tmp_path / "run2", progress=False, fmu_dir=tmp_path / "fmus", algorithm="pipelined")
+
+
+def test_relative_output_folder_and_a_failed_instantiation(tmp_path, monkeypatch):
+    # The README's first command writes to a relative folder (--out out/demo). fmpy hands an FMU
+    # its resources as a file URI, which needs an absolute path: the FMUs are extracted under the
+    # resolved folder, here and in the rail's worker process. And a slave whose instantiation
+    # failed is not terminated with a NULL component (that crashed the host: segmentation fault).
+    from fmpy.fmi2 import FMU2Slave
+
+    from railcosim.fmi import Slave
+
+    monkeypatch.chdir(tmp_path)
+    case = _case(dt=1e-4, duration=0.003)
+    res = run_simulation(case, "out/run", progress=False, fmu_dir="out/fmus")
+    assert res.report.error is None and res.summary["algorithm"] == "pipelined"
+    assert (tmp_path / "out" / "run" / "results.csv").is_file()
+    s = Slave.load("rail", "out/fmus/CurvedRailTrack.fmu", "out/unz")
+    assert Path(s.unzip_dir).is_absolute()
+    s.fmu = FMU2Slave(guid=s.md.guid, unzipDirectory=s.unzip_dir, modelIdentifier=s.md.coSimulation.modelIdentifier)
+    s.terminate()                                  # never instantiated: must return, not crash
+    assert s.fmu is None
 
 
 def test_rail_in_a_worker_process_reports_its_failures(tmp_path):

@@ -70,7 +70,10 @@ class Slave:
 
     @classmethod
     def load(cls, name: str, path: Path, unzip_dir: str | None = None) -> "Slave":
-        s = cls(name, Path(path))
+        s = cls(name, Path(path).resolve())
+        if unzip_dir is not None:           # fmpy hands the FMU its resources as a file URI: absolute
+            unzip_dir = str(Path(unzip_dir).resolve())
+        path = s.path
         s.md = read_model_description(str(path))
         s.unzip_dir = str(extract(str(path), unzipdir=unzip_dir))
         lib = Path(s.unzip_dir) / "binaries" / _platform_dir() / (s.md.coSimulation.modelIdentifier + _library_suffix())
@@ -199,6 +202,9 @@ class Slave:
 
     def terminate(self):
         if self.fmu is None:
+            return
+        if getattr(self.fmu, "component", None) is None:   # instantiation failed: nothing to free
+            self.fmu = None                                  # (a NULL component crashes the FMU)
             return
         try:
             self.fmu.terminate()

@@ -189,7 +189,9 @@ class RemoteSlave:
     the masters use them; FMU states are not supported: they cannot leave their process)."""
 
     def __init__(self, name: str, path: Path, unzip_dir: str | None = None):
-        self.name, self.path = name, Path(path)
+        self.name, self.path = name, Path(path).resolve()
+        path = self.path
+        unzip_dir = None if unzip_dir is None else str(Path(unzip_dir).resolve())   # the worker's cwd may differ
         self.md = read_model_description(str(path))
         self.vrs = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
