@@ -117,7 +117,7 @@ def _serve(conn, name: str, path: str, unzip_dir: str | None):
                 reply = ("ok", out.tobytes() if isinstance(out, np.ndarray) else None if out is s else out)
             elif kind == "stats":
                 reply = ("ok", {"log": list(s.log), "io_wall_s": s.io_wall_s, "io_wall_init_s": s.io_wall_init_s,
-                                "step_wall_s": step_wall, "time": s.time})
+                                "step_wall_s": step_wall})
             elif kind == "quit":
                 s.terminate()
                 conn.send(("ok", None))

@@ -515,22 +515,23 @@ class ExpTailConvolution(Convolution):
             self.preload(initial_forces)
 
     @property
-    def lag0(self) -> np.ndarray:
-        """The lag-0 kernel of every table row (m/N; the last row is the zero row)."""
-        try:
-            return self._K0
-        except AttributeError:
-            self._K0 = np.ascontiguousarray(self._Kfine[:, 0])
-            return self._K0
-
-    @property
     def lags01(self) -> np.ndarray:
         """The first two lags of the kernel of every table row (m/N, rows × 2; last: the zero row)."""
         try:
             return self._K01
         except AttributeError:
             self._K01 = np.ascontiguousarray(self._Kfine[:, :2])
+            self._K0 = np.ascontiguousarray(self._K01[:, 0])
             return self._K01
+
+    @property
+    def lag0(self) -> np.ndarray:
+        """The lag-0 kernel of every table row (contiguous, from :attr:`lags01`)."""
+        try:
+            return self._K0
+        except AttributeError:
+            self.lags01
+            return self._K0
 
     @property
     def _tail(self) -> bool:
