@@ -19,6 +19,8 @@ step makes fmi2DoStep return fmi2Discard with the message logged at error level.
 import json
 from pathlib import Path
 
+import numpy as np
+
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 
@@ -116,8 +118,76 @@ class CurvedRailTrack(ModelSlave):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=f"Rail vertical {what} at the observation point obs.s, positive down",
                                         getter=self._get(self._obs, k)))
+        self._register_substep_variables(int(cfg.get("substeps", 0)))
 
     # -- variable plumbing ---------------------------------------------------------------------
+    def _register_substep_variables(self, K):
+        """The substep interface for a communication step of K internal steps (K from the build
+        config; none if 0), active with the parameter coupling.substeps = K. Lists are wheel-major:
+        F_sub[i,k] at (i-1) K + k-1; C_sub[i,k,j] (j <= k) row by row."""
+        self.K_sub = K
+        self.p.setdefault("coupling.substeps", 0)
+        self._substeps = 0
+        if K <= 0:
+            return
+        n, C, V, I = self.n, Fmi2Causality, Fmi2Variability, Fmi2Initial
+        self._register_parameter("coupling.substeps", f"Communication step in internal steps for the substep interface "
+                                 f"(F_sub in; u_sub, u_free_sub, C_sub, obs.*_sub out): 0 (off) or {K}", True)
+        self._F_sub = [x for x in self._F for _ in range(K)]
+        self._u_sub, self._u_free_sub = [0.0] * (n * K), [0.0] * (n * K)
+        self._C_sub = [0.0] * (n * K * (K + 1) // 2)
+        self._obs_sub = [0.0] * (3 * K)
+        self._sub_of = None
+        self.STATE = self.STATE + ("_F_sub", "_u_sub", "_u_free_sub", "_C_sub", "_obs_sub", "_substeps")
+        for i in range(n):
+            for k in range(K):
+                self.register_variable(Real(f"F_sub[{i + 1},{k + 1}]", causality=C.input, variability=V.continuous,
+                                            description=f"Contact force on the rail at wheel {i + 1} over internal step "
+                                                        f"{k + 1} of the step (coupling.substeps = {K}), positive down",
+                                            getter=self._get(self._F_sub, i * K + k), setter=self._set(self._F_sub, i * K + k)))
+        for i in range(n):
+            for k in range(K):
+                self.register_variable(Real(f"u_sub[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=I.exact, description=f"Rail displacement under wheel {i + 1} after "
+                                                                         f"internal step {k + 1} of the last step",
+                                            getter=self._get(self._u_sub, i * K + k)))
+        for i in range(n):
+            for k in range(K):
+                self.register_variable(Real(f"u_free_sub[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=I.exact,
+                                            description=f"Substep interface model: rail displacement under wheel {i + 1} "
+                                                        f"after internal step {k + 1} of the next step if its force were "
+                                                        f"zero over it and the others' stayed as they are",
+                                            getter=self._get_before(self._interface_sub, self._u_free_sub, i * K + k)))
+        r = 0
+        for i in range(n):
+            for k in range(K):
+                for j in range(k + 1):
+                    self.register_variable(Real(
+                        f"C_sub[{i + 1},{k + 1},{j + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
+                        description=f"Substep interface model: displacement under wheel {i + 1} after internal step "
+                                    f"{k + 1} of the next step per unit own force over its internal step {j + 1}; "
+                                    f"u_sub[{i + 1},k] = u_free_sub[{i + 1},k] + sum_j C_sub[{i + 1},k,j] F_sub[{i + 1},j]",
+                        getter=self._get_before(self._interface_sub, self._C_sub, r)))
+                    r += 1
+        for q, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
+            for k in range(K):
+                self.register_variable(Real(f"{name}_sub[{k + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=I.exact, description=f"Rail vertical {what} at the observation point "
+                                                                         f"after internal step {k + 1} of the last step",
+                                            getter=self._get(self._obs_sub, q * K + k)))
+
+    def _interface_sub(self):
+        """u_free_sub, C_sub of the coming step (computed on the first read after a step)."""
+        if self._sub_of is None:
+            return
+        K = self.K_sub
+        u_free, G = self.model.interface_substeps(K, self._sub_of)
+        self._u_free_sub[:] = u_free.T.ravel().tolist()
+        tri = np.tril_indices(K)
+        self._C_sub[:] = G[tri[0], tri[1]].T.ravel().tolist()
+        self._sub_of = None
+
     def _register_parameter(self, name, description, integer):
         def getter():
             return int(self.p[name]) if integer else float(self.p[name])
@@ -136,8 +206,12 @@ class CurvedRailTrack(ModelSlave):
         self._obs[:] = m.observer.values()
         if self.roll:
             self._phi[:] = m.phi.tolist()
-        self._interface_of = list(self._F)    # u_free, C computed when first read (_interface)
-        self._ahead_of = self._interface_of   # u_free2, C2_lag1, C2 likewise (_interface_ahead)
+        # the last forces (of the last internal step): u_free, C computed when first read
+        # (_interface); u_free2, C2_lag1, C2 (_interface_ahead) and u_free_sub, C_sub likewise
+        F_last = self._F_sub[self.K_sub - 1::self.K_sub] if self._substeps else list(self._F)
+        self._interface_of = self._ahead_of = F_last
+        if self.K_sub:
+            self._sub_of = F_last
 
     def _interface(self):
         """u_free and C of the coming step, from the state and forces of the last step (computed on
@@ -170,11 +244,13 @@ class CurvedRailTrack(ModelSlave):
     def _get_fmu_state(self):
         self._interface()                     # a saved state holds u_free, C computed
         self._interface_ahead()
+        if self.K_sub:
+            self._interface_sub()
         return super()._get_fmu_state()
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
-        self._interface_of = self._ahead_of = None
+        self._interface_of = self._ahead_of = self._sub_of = None
 
     # -- FMI -------------------------------------------------------------------------------------
     def exit_initialization_mode(self):
@@ -185,6 +261,12 @@ class CurvedRailTrack(ModelSlave):
             self.log_error(f"invalid parameter: {exc}")
             raise
         self._h = self.model.dt * max(1, round(self._h / self.model.dt))
+        K = int(self.p.get("coupling.substeps", 0))
+        if K not in (0, self.K_sub):
+            msg = f"coupling.substeps = {K!r} is invalid: must be 0 or {self.K_sub} (the FMU's build)"
+            self.log_error(f"invalid parameter: {msg}")
+            raise ParameterError(msg)
+        self._substeps = K
         self._publish()
         info = self.model.table.info
         fit = self.model.conv.fit
@@ -195,7 +277,17 @@ class CurvedRailTrack(ModelSlave):
 
     def do_step(self, current_time, step_size):
         try:
-            self.model.step(step_size, self._F)
+            if self._substeps:
+                K = self._substeps
+                if self.model.substeps(step_size) != K:
+                    raise ParameterError(f"step_size = {step_size!r} is invalid: with coupling.substeps = {K} it must be "
+                                         f"{K} internal steps ({K * self.model.dt!r} s)")
+                F_seq = np.ascontiguousarray(np.array(self._F_sub).reshape(self.n, K).T)
+                u_seq = self.model.step_sequence(F_seq)
+                self._u_sub[:] = u_seq.T.ravel().tolist()
+                self._obs_sub[:] = self.model.obs_seq.T.ravel().tolist()
+            else:
+                self.model.step(step_size, self._F)
             self._h = step_size
         except ParameterError as exc:
             self.log_error(f"t = {current_time:.9g} s: {exc}")

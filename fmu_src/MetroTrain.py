@@ -25,6 +25,8 @@ the message logged at error level.
 import json
 from pathlib import Path
 
+import numpy as np
+
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial
 
@@ -104,6 +106,56 @@ class MetroTrain(ModelSlave):
         for name, desc, lst, i in outs:
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=desc, getter=self._get(lst, i)))
+        self._register_substep_variables(int(cfg.get("substeps", 0)))
+
+    def _register_substep_variables(self, K):
+        """The substep interface for a communication step of K internal steps of the rail (K from
+        the build config; none if 0), active with the parameter coupling.substeps = K: inputs
+        u_rail_free_sub[i,k], C_rail_sub[i,k,j] (j <= k; the rail FMU's u_free_sub, C_sub), output
+        F_sub[i,k] (mean force over substep k). Lists are wheel-major, C_rail_sub row by row."""
+        self.K_sub = K
+        self._substeps_param = 0         # not in self.p: TrainModel accepts its own parameters only
+        self._substeps = 0
+        if K <= 0:
+            return
+        n, C, V = self.n, Fmi2Causality, Fmi2Variability
+        self.register_variable(Integer("coupling.substeps", causality=C.parameter, variability=V.fixed,
+                                       initial=Fmi2Initial.exact,
+                                       description=f"Substeps of a communication step against the rail's substep "
+                                                   f"interface model (u_rail_free_sub, C_rail_sub in; F_sub out): "
+                                                   f"0 (off) or {K}",
+                                       getter=lambda: self._substeps_param,
+                                       setter=lambda value: setattr(self, "_substeps_param", int(value))))
+        self._u_free_sub = [0.0] * (n * K)
+        self._C_sub = [0.0] * (n * K * (K + 1) // 2)
+        self._F_sub = [x for x in self._F for _ in range(K)]
+        self.STATE = self.STATE + ("_u_free_sub", "_C_sub", "_F_sub", "_substeps")
+        for i in range(n):
+            for k in range(K):
+                self.register_variable(Real(f"u_rail_free_sub[{i + 1},{k + 1}]", causality=C.input,
+                                            variability=V.continuous,
+                                            description=f"Rail substep interface model: rail displacement under wheel "
+                                                        f"{i + 1} after substep {k + 1} without its own force over the step",
+                                            getter=self._get(self._u_free_sub, i * K + k),
+                                            setter=self._set(self._u_free_sub, i * K + k)))
+        r = 0
+        for i in range(n):
+            for k in range(K):
+                for j in range(k + 1):
+                    self.register_variable(Real(f"C_rail_sub[{i + 1},{k + 1},{j + 1}]", causality=C.input,
+                                                variability=V.continuous,
+                                                description=f"Rail substep interface model: displacement under wheel "
+                                                            f"{i + 1} after substep {k + 1} per unit own mean force over "
+                                                            f"substep {j + 1}",
+                                                getter=self._get(self._C_sub, r), setter=self._set(self._C_sub, r)))
+                    r += 1
+        for i in range(n):
+            for k in range(K):
+                self.register_variable(Real(f"F_sub[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=Fmi2Initial.exact,
+                                            description=f"Contact force at wheel {i + 1}, mean over substep {k + 1} "
+                                                        f"of the last step (coupling.substeps > 0)",
+                                            getter=self._get(self._F_sub, i * K + k)))
 
     # -- variable plumbing ---------------------------------------------------------------------
     def _register_parameter(self, spec):
@@ -133,22 +185,40 @@ class MetroTrain(ModelSlave):
         try:
             self.model = TrainModel(self.p, self.n_cars, self.resources)
             self.model.initialize(list(self._u))
+            K = self._substeps_param
+            if K not in (0, self.K_sub):
+                raise ParameterError(f"coupling.substeps = {K!r} is invalid: must be 0 or {self.K_sub} (the FMU's build)")
+            self._substeps = K
         except ParameterError as exc:
             self.log_error(f"invalid parameter: {exc}")
             raise
         self._publish()
         self._kernel_logged = False
+        if self.K_sub:
+            self._tri = np.tril_indices(self.K_sub)
+
+    def _log_kernel(self, substep):
+        if not self._kernel_logged and substep <= self.model.h_max * (1 + 1e-9):
+            self._kernel_logged = True   # the kernel is loaded (compiled once per machine) by the first such step
+            kernel = _jit.kernels("_jit_vehicle")
+            self.log_info("contact substeps against the rail's interface model: " + (
+                f"compiled kernel ({kernel.__file__})" if kernel is not None else f"numpy ({_jit.reason_unavailable})"))
 
     def do_step(self, current_time, step_size):
         try:
-            if min(self._C) > 0.0:   # the rail's interface model is connected: implicit contact
+            if self._substeps:       # the rail's substep interface model: implicit contact in every substep
+                K = self._substeps
+                G = np.zeros((K, K, self.n))
+                G[self._tri] = np.array(self._C_sub).reshape(self.n, -1).T
+                if not np.all(np.diagonal(G, axis1=0, axis2=1) > 0.0):
+                    raise ParameterError("C_rail_sub[i,k,k] must be > 0 (the rail's substep interface model "
+                                         "connected) with coupling.substeps > 0")
+                F_sub = self.model.step_substeps(step_size, self._u, np.ascontiguousarray(np.array(self._u_free_sub).reshape(self.n, K).T), G)
+                self._F_sub[:] = F_sub.T.ravel().tolist()
+                self._log_kernel(step_size / K)
+            elif min(self._C) > 0.0:   # the rail's interface model is connected: implicit contact
                 self.model.step_interface(step_size, self._u, self._u_free, self._C)
-                if not self._kernel_logged and step_size <= self.model.h_max * (1 + 1e-9):
-                    self._kernel_logged = True   # the kernel is loaded (compiled once per machine) by the first such step
-                    kernel = _jit.kernels("_jit_vehicle")
-                    self.log_info("contact substeps against the rail's interface model: " + (
-                        f"compiled kernel ({kernel.__file__})" if kernel is not None
-                        else f"numpy ({_jit.reason_unavailable})"))
+                self._log_kernel(step_size)
             else:
                 self.model.step(step_size, self._u, self._v)
         except (ParameterError, RuntimeError) as exc:

@@ -69,8 +69,8 @@ class ModelSlave(Fmi2Slave):
 
     # A master exchanges the same lists of value references every step. For a list whose
     # variables all live in plain lists (getters from _get/_get_before, setters from _set), a plan
-    # of (list, index) pairs is made once; a call is then one list comprehension, not one Python
-    # getter call per value.
+    # of runs (list, start, stop) of consecutive elements is made once; a call is then a few list
+    # slices, not one Python getter call per value.
     _MAX_PLANS = 64
 
     def __init__(self, **kwargs):
@@ -84,10 +84,16 @@ class ModelSlave(Fmi2Slave):
         if plan is None:
             plan = self._plan(key, self._real_getter, "source")
         if plan:
-            hooks, pairs = plan
+            hooks, runs = plan
             for hook in hooks:
                 hook()
-            return [lst[i] for lst, i in pairs]
+            if len(runs) == 1:
+                lst, a, b = runs[0]
+                return lst[a:b]
+            out = []
+            for lst, a, b in runs:
+                out += lst[a:b]
+            return out
         g = self._real_getters                     # made by _plan
         return [float(g[vr]()) for vr in vrs]
 
@@ -98,8 +104,11 @@ class ModelSlave(Fmi2Slave):
         if plan is None:
             plan = self._plan(key, self._real_setter, "target")
         if plan:
-            for (lst, i), value in zip(plan[1], values):
-                lst[i] = float(value)
+            p = 0
+            for lst, a, b in plan[1]:
+                q = p + b - a
+                lst[a:b] = values[p:q]          # the C wrapper passes a list of Python floats
+                p = q
             return
         s = self._real_setters                     # made by _plan
         for vr, value in zip(vrs, values):
@@ -127,13 +136,20 @@ class ModelSlave(Fmi2Slave):
             raise TypeError(f"Variable with valueReference={vr} is not a settable Real!") from None
 
     def _plan(self, key, lookup, attr):
-        """(hooks, [(list, index)]) for these value references, or () if one is not list-backed."""
+        """(hooks, [(list, start, stop)]) for these value references (runs of consecutive elements
+        of one list), or () if one is not list-backed."""
         plans = self._get_plans if attr == "source" else self._set_plans
         fns = [lookup(vr) for vr in key]           # raises TypeError for a non-Real reference
         use = os.environ.get("CURVEDRAIL_FMI_PLANS", "1") != "0"   # 0: one getter call per value (tests)
         if use and all(hasattr(f, attr) for f in fns):
             hooks = list(dict.fromkeys(f.before for f in fns if getattr(f, "before", None) is not None))
-            plan = (hooks, [getattr(f, attr) for f in fns])
+            runs = []
+            for lst, i in (getattr(f, attr) for f in fns):
+                if runs and runs[-1][0] is lst and runs[-1][2] == i:
+                    runs[-1][2] = i + 1
+                else:
+                    runs.append([lst, i, i + 1])
+            plan = (hooks, [tuple(r) for r in runs])
         else:
             plan = ()
         if len(plans) >= self._MAX_PLANS:

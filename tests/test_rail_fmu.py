@@ -687,6 +687,36 @@ def test_interface_models_predict_the_next_steps_exactly(params, tmp_path):
         assert abs(u2 - (u_free2[j] + C_lag1[j] * F_next[j] + C2[j] * F_after[j])) < 1e-12 * abs(u2)
 
 
+def test_substep_interface_model_is_exact_for_the_own_force_history(params, tmp_path):
+    # interface_substeps(K, F_last): u after internal step m = u_free[m] + sum_{j<=m} G[m, j] F_j
+    # for the wheel's own forces F_j, the others held at F_last. The rail is linear, so this is
+    # exact. Reference: the engine stepped K times with such forces from a saved state (one
+    # wheel's history changed at a time, the others held). K = 6 spans the wrap-around of the
+    # exact part's ring buffer at some start (40 steps done, 2 x 8 lags at least). Tolerance:
+    # round-off (1e-12 of the displacement). Also: K = 1 is the one-step model interface().
+    core = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    F = _forces(40, 11)
+    core.initialize(F[0])
+    rng = np.random.default_rng(5)
+    for Fk in F[1:]:
+        core.step(DT, Fk)
+    K, F_last = 6, F[-1]
+    for start in range(3):                     # three starting points in the ring buffer
+        u_free, G = core.interface_substeps(K, F_last)
+        u1, C1 = core.interface(DT, F_last)
+        assert np.abs(u_free[0] - u1).max() < 1e-12 * np.abs(u1).max() and np.allclose(G[0, 0], C1, rtol=1e-12)
+        assert np.all(G[np.triu_indices(K, 1)] == 0.0) and np.all(np.diagonal(G, axis1=0, axis2=1) > 0)
+        state = core.get_state()
+        for i in range(N_WHEELS):
+            F_seq = np.tile(F_last, (K, 1))
+            F_seq[:, i] *= 1.0 + 0.5 * rng.standard_normal(K)
+            u_seq = core.step_sequence(F_seq)
+            core.set_state(state)
+            pred = u_free[:, i] + G[:, :, i] @ F_seq[:, i]
+            assert np.abs(u_seq[:, i] - pred).max() < 1e-12 * np.abs(u_seq[:, i]).max()
+        core.step(DT, F_last * (1 + 0.1 * start))
+
+
 def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):
     # The engine's steps (exact part and exponential tail, the observer, the interface
     # models) run numba kernels (curvedrail._jit_rail) when numba is installed. Reference: the

@@ -152,7 +152,21 @@ def postprocess_model_description(fmu: Path, units: dict[str, str], no_feedthrou
 # ----------------------------------------------------------------------------------------------
 # The rail FMU
 # ----------------------------------------------------------------------------------------------
-def rail_units(n_wheels: int) -> dict[str, str]:
+def substep_units(prefix_units: dict[str, str], n_wheels: int, K: int) -> dict[str, str]:
+    """Units of the substep variables: name[i,k] for each (name, unit) of ``prefix_units`` whose
+    name ends in '_sub' (a '3' suffix: name[i,k,j], j <= k)."""
+    out = {}
+    for name, unit in prefix_units.items():
+        for i in range(1, n_wheels + 1):
+            for k in range(1, K + 1):
+                if name.endswith("3"):
+                    out.update({f"{name[:-1]}[{i},{k},{j}]": unit for j in range(1, k + 1)})
+                else:
+                    out[f"{name}[{i},{k}]"] = unit
+    return out
+
+
+def rail_units(n_wheels: int, substeps: int = 0) -> dict[str, str]:
     from curvedrail.track_model import RAIL_PARAMETERS
 
     units = {p.name: p.unit for p in RAIL_PARAMETERS if not p.integer}
@@ -161,12 +175,18 @@ def rail_units(n_wheels: int) -> dict[str, str]:
                       f"phi[{i}]": "rad",
                       f"u_free[{i}]": "m", f"C[{i}]": "m/N"})
     units.update({"obs.u": "m", "obs.v": "m/s", "obs.a": "m/s2"})
+    units.update(substep_units({"F_sub": "N", "u_sub": "m", "u_free_sub": "m", "C_sub3": "m/N"}, n_wheels, substeps))
+    for k in range(1, substeps + 1):
+        units.update({f"obs.u_sub[{k}]": "m", f"obs.v_sub[{k}]": "m/s", f"obs.a_sub[{k}]": "m/s2"})
     return units
 
 
 def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces=None,
-                   ship_greens: bool = True, stop_time: float = 1.0, roll_outputs: bool | None = None) -> Path:
-    """CurvedRailTrack.fmu for ``n_wheels`` wheels with the given default parameters.
+                   ship_greens: bool = True, stop_time: float = 1.0, roll_outputs: bool | None = None,
+                   substeps: int = 0) -> Path:
+    """CurvedRailTrack.fmu for ``n_wheels`` wheels with the given default parameters; with
+    ``substeps`` K > 0 also the substep interface for communication steps of K internal steps
+    (inputs F_sub[i,k], outputs u_sub, u_free_sub, C_sub, obs.*_sub; parameter coupling.substeps).
 
     With ``ship_greens`` the Green's function tables of these parameters are computed (or taken
     from the user cache) and shipped in resources/greens, so that initialising the FMU with its
@@ -178,7 +198,7 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
     if roll_outputs is None:   # the twist outputs come with eccentric contact
         roll_outputs = any(parameters.get(f"wheel.e[{i}]", 0.0) != 0.0 for i in range(1, n_wheels + 1))
     config = {"n_wheels": int(n_wheels), "parameters": parameters, "static_forces": static,
-              "roll_outputs": bool(roll_outputs)}
+              "roll_outputs": bool(roll_outputs), "substeps": int(substeps)}
     extra = {}
     with tempfile.TemporaryDirectory(prefix="greens_") as tmp:
         if ship_greens:
@@ -191,8 +211,8 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
                     shutil.copy2(src, Path(tmp) / src.name)
             extra["greens"] = Path(tmp)
         dt = parameters["solver.dt"]
-        return build_fmu("CurvedRailTrack", config, out_dir, rail_units(n_wheels), True, extra,
-                         {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt})
+        return build_fmu("CurvedRailTrack", config, out_dir, rail_units(n_wheels, substeps), True, extra,
+                         {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt * max(1, substeps)})
 
 
 def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
@@ -262,7 +282,7 @@ def vehicle_parameters_from_case(case: dict) -> tuple[dict, int]:
     return p, len(kinds)
 
 
-def vehicle_units(n_cars: int) -> dict[str, str]:
+def vehicle_units(n_cars: int, substeps: int = 0) -> dict[str, str]:
     from curvedrail.train_model import TRAIN_PARAMETERS
 
     units = {p.name: p.unit for p in TRAIN_PARAMETERS if p.kind == "real"}
@@ -273,6 +293,7 @@ def vehicle_units(n_cars: int) -> dict[str, str]:
         units.update({f"car[{k}].a_carbody": "m/s2", f"car[{k}].a_pitch": "rad/s2"})
         for j in (1, 2):
             units.update({f"car[{k}].bogie[{j}].a": "m/s2", f"car[{k}].bogie[{j}].a_pitch": "rad/s2"})
+    units.update(substep_units({"u_rail_free_sub": "m", "C_rail_sub3": "m/N", "F_sub": "N"}, 4 * n_cars, substeps))
     return units
 
 
@@ -284,8 +305,18 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
         src = Path(p["roughness.file"])
         extra[src.name] = src
         p["roughness.file"] = src.name
-    dt = float(case.get("simulation", {}).get("dt_s", 1e-4))
+    K = substeps_of(case)
+    dt = float(case.get("simulation", {}).get("dt_s", 1e-4)) * max(1, K)
     # The vehicle's outputs (forces, accelerations) depend on its rail inputs only through the
     # step, not directly at one instant: no direct feedthrough.
-    return build_fmu("MetroTrain", {"n_cars": n_cars, "parameters": p}, out_dir, vehicle_units(n_cars), True, extra,
-                     {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt})
+    return build_fmu("MetroTrain", {"n_cars": n_cars, "parameters": p, "substeps": K}, out_dir,
+                     vehicle_units(n_cars, K), True, extra, {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt})
+
+
+def substeps_of(case: dict) -> int:
+    """simulation.substeps: the communication step in internal steps of the rail (0: one, without
+    the substep interface)."""
+    K = case.get("simulation", {}).get("substeps", 0)
+    if not (isinstance(K, int) and not isinstance(K, bool) and 0 <= K <= 16):
+        raise cases.ParameterError(f"simulation.substeps = {K!r} is invalid: must be a whole number in [0, 16]")
+    return K

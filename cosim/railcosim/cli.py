@@ -84,7 +84,7 @@ def _simulate(args) -> int:
     from .simulate import run_simulation
 
     res = run_simulation(args.case, args.out, algorithm=args.algorithm, step=args.step, duration=args.duration,
-                         record_every=args.record_every, progress=not args.no_progress)
+                         record_every=args.record_every, progress=not args.no_progress, substeps=args.substeps)
     print(res.summary_text())
     return 0 if res.report.error is None else 3
 
@@ -101,9 +101,12 @@ def _add_simulate(sub, name, help_text, with_case=True):
     p.add_argument("--out", type=Path, required=with_case, default=None if with_case else Path("curvedrail-demo"),
                    help="result folder" + ("" if with_case else " (default: ./curvedrail-demo)"))
     p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "iterative", "pipelined"), help="coupling algorithm (default: the case's)")
-    p.add_argument("--step", type=float, help="communication step, s (default: the case's)")
+    p.add_argument("--step", type=float, help="the rail's internal step, s, and the communication step unless "
+                                              "--substeps > 0 (default: the case's)")
+    p.add_argument("--substeps", type=int, help="communication step in internal steps of the rail, coupled through the "
+                                                "substep interface model (gauss-seidel); 0: one (default: the case's)")
     p.add_argument("--duration", type=float, help="simulated time, s (default: the whole train past the observation point)")
-    p.add_argument("--record-every", type=int, help="record every N-th step (default 1)")
+    p.add_argument("--record-every", type=int, help="record every N-th internal step (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_simulate if with_case else _demo)
 

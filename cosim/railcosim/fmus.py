@@ -15,7 +15,7 @@ def build_fmus(case_name, out_dir: Path, ship_greens: bool = True) -> dict[str, 
     s0 = model.wheel_positions(cases.front_position(case))
     params = build.rail_parameters_from_case(case, s0)
     out = {"rail": build.build_rail_fmu(params, len(s0), out_dir, static_forces=model.static_wheel_loads(),
-                                        ship_greens=ship_greens)}
+                                        ship_greens=ship_greens, substeps=build.substeps_of(case))}
     if hasattr(build, "build_vehicle_fmu"):
         out["vehicle"] = build.build_vehicle_fmu(case, out_dir)
     ssp.write_ssp(out, Path(out_dir) / ssp.ARCHIVE, case)   # DIR/CurvedRailCosim.ssp (both FMUs, wiring, parameters)

@@ -61,6 +61,14 @@ class Recorder:
         self.times.append(t)
         self.rows.append(np.concatenate(vals) if vals else np.zeros(0))
 
+    def due(self, steps_done: int) -> bool:
+        """Whether the master calls :meth:`record` after this many communication steps."""
+        return steps_done % self.every == 0
+
+    def reads(self):
+        """(slave, refs) the recorder reads at each record (for the master's grouped reads)."""
+        return [(s, refs) for s, refs, _ in getattr(self, "_plan", [])]
+
     def result(self) -> dict[str, np.ndarray]:
         """Columns: time_s and '<slave>.<variable>' (units in the model descriptions)."""
         out = {"time_s": np.array(self.times)}
@@ -74,6 +82,61 @@ class Recorder:
                 out[f"{s.name}.{n}"] = data[:, k] if len(data) else np.zeros(0)
                 k += 1
         return out
+
+
+@dataclass
+class SubstepRecorder(Recorder):
+    """A :class:`Recorder` for communication steps of ``substeps`` K internal steps: a row per
+    internal step (every ``every``-th), where a recorded variable listed in ``sub_names``
+    ((slave, name) -> the K names of its values after each internal step of the last step, e.g.
+    the rail's obs.a -> obs.a_sub[1..K]) takes those values. The others are known at the
+    communication points only: linearly interpolated in between, or held at the value of the
+    step's end for those in ``hold`` (flags such as "contact lost during the last step")."""
+
+    substeps: int = 1
+    sub_names: dict = field(default_factory=dict)
+    hold: frozenset = frozenset()
+
+    def attach(self, slaves: dict[str, Slave]):
+        super().attach(slaves)
+        self._sub_plan, cols, k = [], [], 0
+        for s, _, names in self._plan:
+            sub = [(j, self.sub_names[(s.name, n)]) for j, n in enumerate(names) if (s.name, n) in self.sub_names]
+            if sub:
+                self._sub_plan.append((s, s.refs([x for _, names_k in sub for x in names_k])))
+                cols += [k + j for j, _ in sub]
+            k += len(names)
+        self._sub_cols = np.array(cols, dtype=np.intp)
+        flat = [(s.name, n) for s, _, names in self._plan for n in names]
+        self._hold = np.array([x in self.hold for x in flat], dtype=bool)
+        self._last, self._count = None, 0
+
+    def reads(self):
+        return super().reads() + list(getattr(self, "_sub_plan", []))
+
+    def due(self, steps_done: int) -> bool:
+        return True
+
+    def record(self, t: float):
+        plain = np.concatenate([s.get_real(refs) for s, refs, _ in self._plan]) if self._plan else np.zeros(0)
+        if self._last is None:                 # the start: one row
+            self._last, self._t_last = plain, t
+            self.times.append(t)
+            self.rows.append(plain)
+            return
+        K = self.substeps
+        sub = (np.concatenate([s.get_real(refs) for s, refs in self._sub_plan]).reshape(-1, K)
+               if self._sub_plan else np.zeros((0, K)))
+        tau = (t - self._t_last) / K
+        for k in range(1, K + 1):
+            self._count += 1
+            if self._count % self.every:
+                continue
+            row = np.where(self._hold, plain, self._last + (k / K) * (plain - self._last))
+            row[self._sub_cols] = sub[:, k - 1]
+            self.times.append(t if k == K else self._t_last + k * tau)
+            self.rows.append(row)
+        self._last, self._t_last = plain, t
 
 
 @dataclass
@@ -153,7 +216,7 @@ class Master:
         for plans in self._plans.values():
             for src, src_refs, _ in plans:
                 reads[src.name].append(src_refs)
-        for s, refs, _ in getattr(recorder, "_plan", []):
+        for s, refs in recorder.reads():
             reads[s.name].append(refs)
         for name, ref_lists in reads.items():
             self.slaves[name].group_reads(ref_lists)
@@ -225,7 +288,7 @@ class Master:
             for k in range(n_steps):
                 iters += self.step()
                 done += 1
-                if done % recorder.every == 0:
+                if recorder.due(done):
                     recorder.record(self.t)
                 if bar is not None and done % 500 == 0:
                     bar.update(500)

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import cases
 from .fmi import Slave
-from .master import ALGORITHMS as _MASTER_ALGORITHMS, Connection, Master, Recorder
+from .master import ALGORITHMS as _MASTER_ALGORITHMS, Connection, Master, Recorder, SubstepRecorder
 from .results import write_csv, write_metadata
 
 #: the master's algorithms and the pipelined one (railcosim.pipelined)
@@ -173,6 +173,11 @@ def connections(rail: Slave, vehicle: Slave, n: int, interface: bool, mapping: d
     return con
 
 
+def vehicle_has_substeps(vehicle: Slave, K: int) -> bool:
+    var = vehicle.variables.get("coupling.substeps")
+    return var is not None and f"F_sub[1,{K}]" in vehicle.vrs and f"C_rail_sub[1,{K},{K}]" in vehicle.vrs
+
+
 def _n_wheels(slave: Slave) -> int:
     return sum(1 for name in slave.vrs if name.startswith("F[") and name.endswith("]"))
 
@@ -208,11 +213,43 @@ def _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, params=N
     return PipelinedMaster({"rail": rail, "vehicle": vehicle}, con, roles, step=h, parameters=params)
 
 
+def substep_connections(n: int, K: int) -> list[Connection]:
+    """The wiring of the substep interface (communication step of K internal steps of the rail):
+    the vehicle's F_sub -> the rail's F_sub, the rail's u -> u_rail, u_free_sub -> u_rail_free_sub,
+    C_sub -> C_rail_sub; grouped by variable (each FMU exchanges a few contiguous runs)."""
+    W, Ks = range(1, n + 1), range(1, K + 1)
+    con = [Connection("vehicle", f"F_sub[{i},{k}]", "rail", f"F_sub[{i},{k}]") for i in W for k in Ks]
+    con += [Connection("rail", f"u[{i}]", "vehicle", f"u_rail[{i}]") for i in W]
+    con += [Connection("rail", f"u_free_sub[{i},{k}]", "vehicle", f"u_rail_free_sub[{i},{k}]") for i in W for k in Ks]
+    con += [Connection("rail", f"C_sub[{i},{k},{j}]", "vehicle", f"C_rail_sub[{i},{k},{j}]")
+            for i in W for k in Ks for j in range(1, k + 1)]
+    return con
+
+
+def _resolve_substeps(case, sim, substeps, algorithm, asked, use_interface):
+    """(K, note): the substeps of the run (0: one internal step per communication step). They
+    need Gauss–Seidel with the interface model; the case's own value gives way (with a note) to an
+    algorithm asked for, an explicit ``substeps`` does not (error)."""
+    from .build import substeps_of
+
+    K = substeps_of({"simulation": {"substeps": sim.get("substeps", 0) if substeps is None else substeps}})
+    if K and (algorithm != "gauss-seidel" or not use_interface):
+        why = (f"simulation.substeps = {K} (a communication step of {K} internal steps of the rail) needs "
+               f"algorithm 'gauss-seidel' with the rail's interface model")
+        if substeps is not None or asked is None:
+            raise cases.ParameterError(f"{why}; got algorithm {algorithm!r}, interface model {use_interface}")
+        return 0, f"{why}: ran {algorithm!r} with one internal step per communication step"
+    return K, None
+
+
 def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step: float | None = None,
                    duration: float | None = None, record_every: int | None = None, progress: bool = True,
                    fmu_dir: Path | None = None, interface: bool | None = None,
-                   rail_process: bool = True) -> SimulationResult:
+                   rail_process: bool = True, substeps: int | None = None) -> SimulationResult:
     """Co-simulate the case's rail and vehicle FMUs; write results, spectra and plots.
+    ``step``: the rail's internal step (s, the model's time step), also the communication step
+    unless ``substeps`` K > 0 (default: the case's simulation.substeps): then the communication
+    step is K internal steps, coupled through the substep interface model.
     ``rail_process``: with the pipelined algorithm, run the rail FMU in a worker process (else in
     this one, sequentially: the same numbers)."""
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
@@ -221,13 +258,17 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     algorithm = algorithm or sim.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise cases.ParameterError(f"simulation.algorithm = {algorithm!r} is invalid: must be one of {ALGORITHMS}")
+    K, note = _resolve_substeps(case, sim, substeps, algorithm, asked,
+                                interface if interface is not None else bool(sim.get("interface", True)))
     h_asked = float(step or sim.get("dt_s", 1e-4))
     if not (math.isfinite(h_asked) and h_asked > 0):
         raise cases.ParameterError(f"simulation.dt_s = {h_asked!r} is invalid: must be > 0 (finite)")
     h = lattice_step(case, h_asked)
-    if step is not None or h != h_asked:   # the rail's internal step is the communication step
+    if step is not None or h != h_asked or K != sim.get("substeps", 0):   # what the FMUs are built for
         case = json.loads(json.dumps(case))
         case.setdefault("simulation", {})["dt_s"] = h
+        case["simulation"]["substeps"] = K
+    dt_rail, h = h, h * max(K, 1)               # the rail's internal step, the communication step
     T = float(duration or sim.get("duration_s") or 0.0) or default_duration(case)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -242,7 +283,9 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     mapping = coupling_mapping(case, vehicle)
     use_interface = interface if interface is not None else bool(sim.get("interface", True))
     use_interface = use_interface and bool(mapping["interface_displacement"]) and bool(mapping["interface_compliance"])
-    note = None
+    if K and not vehicle_has_substeps(vehicle, K):
+        raise cases.ParameterError(f"simulation.substeps = {K} is invalid with this vehicle FMU: it has no substep "
+                                   f"interface (coupling.substeps, u_rail_free_sub, C_rail_sub, F_sub)")
     if algorithm == "pipelined" and not use_interface and asked is None:   # the case's default cannot run
         algorithm = "gauss-seidel"
         note = ("the case's algorithm 'pipelined' needs the rail's interface model connected to the vehicle "
@@ -254,8 +297,11 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     else:
         rail = Slave.load("rail", paths["rail"], str(unpacked / "rail"))
     n = _n_wheels(rail)
-    con = connections(rail, vehicle, n, use_interface, mapping)
-    params = vehicle_substep_parameters(vehicle, h) if use_interface else {}
+    con = substep_connections(n, K) if K else connections(rail, vehicle, n, use_interface, mapping)
+    params = vehicle_substep_parameters(vehicle, dt_rail) if use_interface else {}
+    if K:
+        params = {"rail": {"coupling.substeps": K},
+                  "vehicle": {**params.get("vehicle", {}), "coupling.substeps": K}}
     if algorithm == "pipelined":
         master = _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, params)
         rail = master.slaves["rail"]
@@ -267,7 +313,14 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                 + [("rail", "obs.u"), ("rail", "obs.v"), ("rail", "obs.a")]
                 + [("vehicle", name) for name in vehicle.vrs if name.startswith(("car[", "contact_lost["))
                    and vehicle.variables[name].causality == "output" and vehicle.types[name] == "Real"])
-    recorder = Recorder(rec_vars, every)
+    if K:   # a row per internal step: the rail's outputs after each, the vehicle's interpolated
+        sub = {("rail", f"{q}[{i}]"): [f"{q}_sub[{i},{k}]" for k in range(1, K + 1)]
+               for q in ("u", "F") for i in range(1, n + 1)}
+        sub.update({("rail", q): [f"{q}_sub[{k}]" for k in range(1, K + 1)] for q in ("obs.u", "obs.v", "obs.a")})
+        recorder = SubstepRecorder(rec_vars, every, substeps=K, sub_names=sub,
+                                   hold=frozenset(x for x in rec_vars if x[1].startswith("contact_lost[")))
+    else:
+        recorder = Recorder(rec_vars, every)
     t0 = time.perf_counter()
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
@@ -275,11 +328,12 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     write_csv(out_dir / "results.csv", cols)
     (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
                                                  for line in master.slaves[name].log))
-    summary = summarize(cols, case, h * every)
+    summary = summarize(cols, case, (dt_rail if K else h) * every)
     if note:
         summary["algorithm_note"] = note
     summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
-                    "algorithm": algorithm, "step_s": h, "interface_model": use_interface,
+                    "algorithm": algorithm, "step_s": h, "interface_model": use_interface, "substeps": K,
+                    "rail_step_s": dt_rail,
                     "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)})
     from .spectra import band_levels
     bands = summary.pop("_bands")
@@ -287,6 +341,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         write_csv(out_dir / "spectrum.csv", bands.columns())
     write_metadata(out_dir / "results.json", case,
                    {"job": "simulate", "algorithm": algorithm, "step_s": h, "step_requested_s": h_asked,
+                    "substeps": K, "rail_step_s": dt_rail,
                     "duration_s": T, "record_every": every,
                     "interface_model": use_interface, "fmus": {k: str(v) for k, v in paths.items()}},
                    summary=summary, error=report.error, failed_fmu=report.failed_fmu,

@@ -281,6 +281,61 @@ class TrackUnderTrain:
         u += (others * F_last[c._slot_src]).sum(axis=1)
         return u, C_lag1, C2
 
+    def step_sequence(self, F_seq) -> np.ndarray:
+        """Advance by len(F_seq) internal steps, the forces F_seq[k] (N, shape (K, n)) held over
+        step k; returns u at the end of every step (m, (K, n)) and obs_seq (u, v, a at the
+        observation point after every step, (K, 3)) in ``self.obs_seq``."""
+        F_seq = np.asarray(F_seq, dtype=float)
+        conv, observer, roll = self.conv, self.observer, self.roll_conv
+        u_seq, obs_seq = np.empty((len(F_seq), self.n)), np.empty((len(F_seq), 3))
+        for k, F in enumerate(F_seq):
+            F = self.check_forces(F)
+            u_old = conv.u
+            self.u = conv.step(F)
+            u_seq[k] = self.u
+            observer.step(F)
+            obs_seq[k] = observer.y
+            if roll is not None:
+                self.phi = roll.step(F)
+        self.v = (self.u - u_old) / self.dt
+        self.time += len(F_seq) * self.dt
+        self.obs_seq = obs_seq
+        return u_seq
+
+    def interface_substeps(self, steps: int, F_last) -> tuple[np.ndarray, np.ndarray]:
+        """Affine model of the next ``steps`` internal steps under each wheel, exact for the
+        wheel's own force history: with F_j the wheel's force over step j (j = 0 .. steps − 1)
+        and the other wheels' forces held at ``F_last``,
+
+            u after step m = u_free[m] + Σ_{j ≤ m} G[m, j] F_j          (per wheel)
+
+        u_free (m, shape (steps, n)): the response to the forces already applied plus the others'
+        held forces; G (m/N, shape (steps, steps, n), zero above the diagonal): the lag m − j
+        kernel of the wheel's own force over step j, at the wheel's position at step j.
+        For a master whose communication step is ``steps`` internal steps (``steps`` <= the
+        exact part of the kernels, at least 8)."""
+        c = self.conv
+        L, k, M = int(steps), c.k, c.table.M
+        if not 1 <= L <= c.fine:
+            raise v.ParameterError(f"coupling.substeps = {L!r} is invalid: must be in [1, {c.fine}] "
+                                   f"(the exact part of the rail's kernels)")
+        F_last = np.asarray(F_last, dtype=float)
+        rows = c._rows[(k + np.arange(L)) % M]                          # (L, n, S): sources at step j
+        lag = np.arange(L)[:, None] - np.arange(L)[None, :]             # [m, j] = m - j
+        Kmj = c._Kfine[rows[None, :], np.maximum(lag, 0)[:, :, None, None]]   # (m, j, n, S)
+        Kmj[lag < 0] = 0.0
+        own = np.arange(self.n), c._self_slot
+        G = Kmj[:, :, own[0], own[1]]                                    # (m, j, n)
+        Kmj[:, :, own[0], own[1]] = 0.0                                  # the others only
+        u_free = c.buffer[:, c.head:c.head + L].T.copy()                 # exact part, (m, n)
+        if c._tail:
+            Y = c.Y
+            for m in range(L):
+                Y = Y * c._z + c.Y_out[(k + m) % c.mem]
+                u_free[m] += Y.real.sum(axis=1)
+        u_free += np.einsum("mjis,is->mi", Kmj, F_last[c._slot_src])
+        return u_free, G
+
     @property
     def obs(self) -> np.ndarray:
         """(u, v, a) at the observation point (m, m/s, m/s², positive down)."""

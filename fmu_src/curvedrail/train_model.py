@@ -331,6 +331,33 @@ class TrainModel:
         raise RuntimeError(f"interface coupling did not converge in {max_iter} iterations: "
                            f"max residual {np.abs(g1).max():.3g} m")
 
+    def step_substeps(self, h: float, u_rail, u_free_seq, G) -> np.ndarray:
+        """Advance by h in K = len(u_free_seq) equal substeps against the rail's substep interface
+        model (the rail FMU's u_free_sub, C_sub): after substep m the rail is at
+
+            u_m = u_free_seq[m] + Σ_{j ≤ m} G[m, j] F_mean_j       (per wheel; m, m/N)
+
+        with F_mean_j the wheel's mean contact force over substep j. Substep m is then a step of
+        :meth:`step_interface` with u_free = u_free_seq[m] + Σ_{j < m} G[m, j] F_mean_j and
+        C = G[m, m]. Returns the mean forces per substep (N, shape (K, n)); ``F_mean`` is their
+        mean over h and ``contact_lost`` whether a wheel lost contact in any substep."""
+        u_free_seq, G = np.ascontiguousarray(u_free_seq, dtype=float), np.ascontiguousarray(G, dtype=float)
+        K = len(u_free_seq)
+        tau = h / K
+        u = self._wheels("u_rail", u_rail)
+        F_sub = np.empty((K, self.n_wheels))
+        lost = np.zeros(self.n_wheels, bool)
+        for m in range(K):
+            uf = u_free_seq[m] + np.einsum("ji,ji->i", G[m, :m], F_sub[:m]) if m else u_free_seq[m]
+            C = G[m, m]
+            self.step_interface(tau, u, uf, C)
+            F_sub[m] = self.F_mean
+            lost |= self.contact_lost
+            u = uf + C * self.F_mean
+        self.F_mean = F_sub.mean(axis=0)
+        self.contact_lost = lost
+        return F_sub
+
     # ---- outputs ---------------------------------------------------------------------
     @property
     def F(self) -> np.ndarray:
