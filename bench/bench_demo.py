@@ -33,19 +33,20 @@ def machine_reference() -> float:
     return time.perf_counter() - t
 
 
-def main(duration=None, step=None, algorithm=None):
+def main(duration=None, step=None, algorithm=None, substeps=None):
     ref0 = machine_reference()
     case = cases.load_case("metro_r400")
     with tempfile.TemporaryDirectory(prefix="bench_demo_") as tmp:
         t0 = time.perf_counter()
         res = run_simulation(case, Path(tmp) / "demo", duration=duration, progress=False, step=step,
-                             algorithm=algorithm)
+                             algorithm=algorithm, substeps=substeps)
         total = time.perf_counter() - t0
         log = (Path(tmp) / "demo" / "fmu_log.txt").read_text()
     s = res.summary
     T, wall, steps = s["t_end_s"], s["wall_s"], res.report.steps
+    sub = f", {s['substeps']} internal steps of the rail per step" if s.get("substeps") else ""
     print(f"metro pass-by: {T:.3f} s simulated, {steps} steps of {s['step_s']:g} s, {s['algorithm']}"
-          f"{' + interface model' if s['interface_model'] else ''}")
+          f"{' + interface model' if s['interface_model'] else ''}{sub}")
     print(f"co-simulation wall {wall:.1f} s: real-time factor {wall / T:.2f} (target <= 1); "
           f"with FMU builds, results and plots {total:.1f} s")
     for k, v in s["wall_split_s"].items():
@@ -62,7 +63,8 @@ def main(duration=None, step=None, algorithm=None):
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("duration", type=float, nargs="?", default=None, help="simulated time (s); default: the demo's")
-    ap.add_argument("--step", type=float, default=None, help="communication step (s); default: the case's 1e-4")
-    ap.add_argument("--algorithm", default=None, help="coupling algorithm; default: the case's (pipelined)")
+    ap.add_argument("--step", type=float, default=None, help="the rail's internal step (s); default: the case's 1e-4")
+    ap.add_argument("--algorithm", default=None, help="coupling algorithm; default: the case's")
+    ap.add_argument("--substeps", type=int, default=None, help="communication step in internal steps; default: the case's")
     a = ap.parse_args()
-    main(a.duration, a.step, a.algorithm)
+    main(a.duration, a.step, a.algorithm, a.substeps)

@@ -98,6 +98,48 @@ def test_default_coupling_matches_monolithic(tmp_path):
     assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
+@pytest.mark.parametrize("K", [2, 5])
+def test_substep_coupling_matches_monolithic(tmp_path, K):
+    # Gauss-Seidel with a communication step of K = 5 internal steps of the rail (5e-4 s), coupled
+    # through the substep interface model (exact for each wheel's own force history over the
+    # step; the other wheels' forces held at their last value), against the monolithic solver at
+    # the rail's internal step 1e-4 s: same case and criterion as above (issue 6: rms error <= 1 %
+    # of the rms dynamic force). Measured 0.13 % (see README, "Substeps"). The recorded rows are
+    # one per internal step: the forces of every substep (the vehicle's F_sub), at the
+    # monolithic solver's times.
+    case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
+    res = run_simulation(case, tmp_path / "run", progress=False, algorithm="gauss-seidel", substeps=K)
+    assert res.report.error is None
+    assert res.summary["substeps"] == K and res.summary["step_s"] == pytest.approx(K * res.summary["rail_step_s"])
+    n = int(round(0.2 / 1e-4))
+    F0, out, F_static = _monolithic(case, n)
+    cols = res.columns
+    F_co = np.array([cols[f"F_contact_{i}_N"] for i in range(1, 5)]).T
+    assert F_co.shape == (n + 1, 4)
+    np.testing.assert_allclose(F_co[0], F0, rtol=1e-9)
+    np.testing.assert_allclose(cols["time_s"][1:], out["t_s"], rtol=0, atol=1e-12)
+    sel = out["t_s"] >= 0.05
+    dyn = np.sqrt(np.mean((out["F_rail_N"][sel] - F_static) ** 2))
+    assert dyn > 500.0
+    err = np.sqrt(np.mean((F_co[1:][sel] - out["F_rail_N"][sel]) ** 2)) / dyn
+    print(f"substeps {K}: coupling error {100 * err:.3f} %")
+    assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
+
+
+def test_substeps_need_gauss_seidel_with_the_interface_model(tmp_path):
+    from railcosim.cases import ParameterError
+
+    # A communication step of several internal steps is coupled through the substep interface
+    # model only: with another algorithm, or without the interface model, it is an error that
+    # names the parameter (before anything is built).
+    case = _case(duration=0.01)
+    for kwargs in ({"algorithm": "jacobi"}, {"algorithm": "gauss-seidel", "interface": False}):
+        with pytest.raises(ParameterError, match="simulation.substeps = 3"):
+            run_simulation(case, tmp_path / "run", progress=False, substeps=3, **kwargs)
+    with pytest.raises(ParameterError, match=r"simulation.substeps = 99 is invalid: must be a whole number in \[0, 16\]"):
+        run_simulation(case, tmp_path / "run", progress=False, algorithm="gauss-seidel", substeps=99)
+
+
 def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path):
     # The pipelined algorithm (railcosim.pipelined; the default, checked against the monolithic
     # solver above) against sequential Gauss-Seidel with the interface model on the same case:

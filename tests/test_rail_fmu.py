@@ -740,6 +740,7 @@ def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):
         assert np.abs(ua - ub).max() < 1e-12 * scale
         # v and a are first and second differences of u: round-off of u times 2/dt and 4/dt^2
         assert np.all(np.abs(a.obs - b.obs) <= 1e-12 * abs(b.obs[0]) * np.array([1.0, 2 / DT, 4 / DT**2]))
-        for x, y in zip(a.interface(DT, Fk) + a.interface_ahead(Fk), b.interface(DT, Fk) + b.interface_ahead(Fk)):
+        for x, y in zip(a.interface(DT, Fk) + a.interface_ahead(Fk) + a.interface_substeps(5, Fk),
+                        b.interface(DT, Fk) + b.interface_ahead(Fk) + b.interface_substeps(5, Fk)):
             assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max()
     assert np.ptp(a.obs) > 0

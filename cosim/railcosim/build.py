@@ -316,6 +316,8 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
 def substeps_of(case: dict) -> int:
     """simulation.substeps: the communication step in internal steps of the rail (0: one, without
     the substep interface)."""
+    from . import cases
+
     K = case.get("simulation", {}).get("substeps", 0)
     if not (isinstance(K, int) and not isinstance(K, bool) and 0 <= K <= 16):
         raise cases.ParameterError(f"simulation.substeps = {K!r} is invalid: must be a whole number in [0, 16]")

@@ -314,8 +314,11 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                 + [("vehicle", name) for name in vehicle.vrs if name.startswith(("car[", "contact_lost["))
                    and vehicle.variables[name].causality == "output" and vehicle.types[name] == "Real"])
     if K:   # a row per internal step: the rail's outputs after each, the vehicle's interpolated
-        sub = {("rail", f"{q}[{i}]"): [f"{q}_sub[{i},{k}]" for k in range(1, K + 1)]
-               for q in ("u", "F") for i in range(1, n + 1)}
+        # the forces from the vehicle's F_sub (read for the coupling anyway), not the rail's inputs
+        rec_vars = [x for x in rec_vars if not (x[0] == "rail" and x[1].startswith("F["))]
+        rec_vars = [("vehicle", f"F_mean[{i}]") for i in range(1, n + 1)] + rec_vars
+        sub = {("rail", f"u[{i}]"): [f"u_sub[{i},{k}]" for k in range(1, K + 1)] for i in range(1, n + 1)}
+        sub.update({("vehicle", f"F_mean[{i}]"): [f"F_sub[{i},{k}]" for k in range(1, K + 1)] for i in range(1, n + 1)})
         sub.update({("rail", q): [f"{q}_sub[{k}]" for k in range(1, K + 1)] for q in ("obs.u", "obs.v", "obs.a")})
         recorder = SubstepRecorder(rec_vars, every, substeps=K, sub_names=sub,
                                    hold=frozenset(x for x in rec_vars if x[1].startswith("contact_lost[")))
@@ -361,6 +364,8 @@ def _columns(raw: dict) -> dict:
         src, var = k.split(".", 1)
         if src == "rail" and var.startswith("F["):
             out[f"F_contact_{var[2:-1]}_N"] = v
+        elif src == "vehicle" and var.startswith("F_mean["):     # recorded from F_sub with substeps
+            out[f"F_contact_{var[7:-1]}_N"] = v
         elif var.startswith("u["):
             out[f"u_rail_{var[2:-1]}_m"] = v
         elif var == "obs.u":

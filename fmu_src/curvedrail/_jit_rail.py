@@ -125,6 +125,42 @@ def interface_two_steps(F_last, slot_src, rows_a, rows_b, K01, self_slot, buf, h
         u_free2[i] = ui
 
 
+@njit(cache=True, nogil=True)
+def interface_substeps(F_last, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y_out, z, tail, u_free, G):
+    """TrackUnderTrain.interface_substeps for L = len(u_free) steps: the free displacement after
+    each (exact part columns h .. h + L - 1, the exponential state advanced without new force)
+    plus the other wheels' kernels of the steps' rows times F_last, into u_free (L, n); the own
+    kernels into G[m, j, i] (m >= j; G comes zeroed). rows: the table rows of every slot by step
+    mod M; k: the steps done."""
+    L, n = u_free.shape
+    M, _, S = rows.shape
+    P = z.shape[0]
+    mem = Y_out.shape[0]
+    Yi = np.empty(P, dtype=np.complex128)
+    for i in range(n):
+        for p in range(P):
+            Yi[p] = Y[i, p]
+        for m in range(L):
+            ui = buf[i, h + m]
+            if tail:
+                yo = (k + m) % mem
+                for p in range(P):
+                    Yi[p] = Yi[p] * z[p] + Y_out[yo, i, p]
+                    ui += Yi[p].real
+            u_free[m, i] = ui
+        for j in range(L):
+            q = (k + j) % M
+            for s in range(S):
+                row = rows[q, i, s]
+                if s == self_slot[i]:
+                    for m in range(j, L):
+                        G[m, j, i] = Kfine[row, m - j]
+                else:
+                    Fs = F_last[slot_src[i, s]]
+                    for m in range(j, L):
+                        u_free[m, i] += Kfine[row, m - j] * Fs
+
+
 def warm_up():
     """Compile (or load from numba's cache) the kernels for the argument types the engine uses."""
     n, S, f, P = 2, 2, 3, 2
@@ -141,5 +177,9 @@ def warm_up():
                         np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
                         np.zeros((n, P), dtype=np.complex128), np.zeros((n, P), dtype=np.complex128),
                         np.zeros(P, dtype=np.complex128), True, np.zeros(n), np.zeros(n), np.zeros(n))
+    interface_substeps(np.ones(n), np.zeros((n, S), dtype=np.int64), np.zeros((3, n, S), dtype=np.int64), 0,
+                       np.zeros((3, f)), np.zeros(n, dtype=np.int64), np.zeros((n, 2 * f)), 0,
+                       np.zeros((n, P), dtype=np.complex128), np.zeros((4, n, P), dtype=np.complex128),
+                       np.zeros(P, dtype=np.complex128), True, np.zeros((2, n)), np.zeros((2, 2, n)))
     observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
                   np.zeros((10, 4)), np.zeros(8), 0)

@@ -106,6 +106,51 @@ def substep_with_rail(tau, x0, F0, e0, r1, u_free, C, wd, iG, c15, k0, big, c, G
     return it
 
 
+@njit(cache=True, nogil=True)
+def substeps_with_rail(tau, x0, F0, r, u0, u_free_seq, G, wd, iG, c15, k0, big, c, Gg1, D, dD,
+                       big_w, c_w, Be, Bt, dBe, dBt, Mk, tol2, w, x_out, F_out, F_sub, iters):
+    """K = len(u_free_seq) substeps of :func:`substep_with_rail` against the rail's substep
+    interface model (TrainModel.step_substeps): substep m sees u_free = u_free_seq[m] +
+    Σ_{j<m} G[m, j] F_sub[j], C = G[m, m], the rail at its start at the promised displacement
+    (u0 for m = 0) and the roughness r[m] -> r[m + 1]. Writes the state and end forces after the
+    substeps done into x_out, F_out, their mean forces into F_sub, the Newton corrections into
+    iters[0]; returns the substeps done (< K if one failed: the caller goes on from there)."""
+    K = u_free_seq.shape[0]
+    nw = F0.shape[0]
+    x = x0.copy()
+    F = F0.copy()
+    u = u0.copy()
+    e0 = np.empty(nw)
+    uf = np.empty(nw)
+    C = np.empty(nw)
+    x_new = np.empty(x0.shape[0])
+    F_new = np.empty(nw)
+    iters[0] = 0
+    for m in range(K):
+        for i in range(nw):
+            acc = u_free_seq[m, i]
+            for j in range(m):
+                acc += G[m, j, i] * F_sub[j, i]
+            uf[i] = acc
+            C[i] = G[m, m, i]
+            e0[i] = r[m, i] - u[i]
+        it = substep_with_rail(tau, x, F, e0, r[m + 1], uf, C, wd, iG, c15, k0, big, c, Gg1, D, dD,
+                               big_w, c_w, Be, Bt, dBe, dBt, Mk, tol2, w, x_new, F_new)
+        if it < 0:
+            x_out[:] = x
+            F_out[:] = F
+            return m
+        iters[0] += it
+        for i in range(nw):
+            F_sub[m, i] = 0.5 * (F[i] + F_new[i])
+            u[i] = uf[i] + C[i] * F_sub[m, i]
+            F[i] = F_new[i]
+        x[:] = x_new
+    x_out[:] = x
+    F_out[:] = F
+    return K
+
+
 def warm_up():
     """Compile substep_with_rail for the argument types of ContactIntegrator (float64 C arrays,
     int64 wheel DOFs) on a one-wheel system, so that the first real substep does not wait."""

@@ -320,6 +320,11 @@ class TrackUnderTrain:
             raise v.ParameterError(f"coupling.substeps = {L!r} is invalid: must be in [1, {c.fine}] "
                                    f"(the exact part of the rail's kernels)")
         F_last = np.asarray(F_last, dtype=float)
+        if c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
+            u_free, G = np.empty((L, self.n)), np.zeros((L, L, self.n))
+            jit.interface_substeps(F_last, c._slot_src, c._rows, k, c._Kfine, c._self_slot, c.buffer, c.head, c.Y,
+                                   c.Y_out, c._z, c._tail, u_free, G)
+            return u_free, G
         rows = c._rows[(k + np.arange(L)) % M]                          # (L, n, S): sources at step j
         lag = np.arange(L)[:, None] - np.arange(L)[None, :]             # [m, j] = m - j
         Kmj = c._Kfine[rows[None, :], np.maximum(lag, 0)[:, :, None, None]]   # (m, j, n, S)

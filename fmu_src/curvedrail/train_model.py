@@ -233,6 +233,14 @@ class TrainModel:
         self._r_memo = (memo[-1], (t, r)) if memo else ((t, r),)
         return r.copy()
 
+    def roughness_seq(self, times) -> np.ndarray:
+        """Roughness under every wheel at each of ``times`` (m, shape (len(times), n))."""
+        times = np.asarray(times, float)
+        if self.roughness is None:
+            return np.zeros((len(times), self.n_wheels))
+        pos = np.array([self.wheel_positions(t) for t in times])
+        return np.asarray(self.roughness(pos.ravel()), float).reshape(pos.shape)
+
     def _wheels(self, name, a) -> np.ndarray:
         if type(a) is list and len(a) == self.n_wheels and math.isfinite(sum(a)):   # the FMU's inputs
             return np.array(a, float)
@@ -347,7 +355,17 @@ class TrainModel:
         u = self._wheels("u_rail", u_rail)
         F_sub = np.empty((K, self.n_wheels))
         lost = np.zeros(self.n_wheels, bool)
-        for m in range(K):
+        start = 0
+        if tau <= self.h_max * (1.0 + 1e-9) and math.isfinite(u_free_seq.sum() + G.sum()):
+            r = self.roughness_seq(self.t + tau * np.arange(K + 1))
+            start = self.integrator.substeps_with_rail(tau, r, u, u_free_seq, G, F_sub)   # compiled: all at once
+            if start:
+                self.t += start * tau
+                self._r_memo = ((self.t, r[start].copy()),)
+                if start < K:
+                    m = start - 1
+                    u = u_free_seq[m] + np.einsum("ji,ji->i", G[m, :m + 1], F_sub[:m + 1])
+        for m in range(start, K):
             uf = u_free_seq[m] + np.einsum("ji,ji->i", G[m, :m], F_sub[:m]) if m else u_free_seq[m]
             C = G[m, m]
             self.step_interface(tau, u, uf, C)

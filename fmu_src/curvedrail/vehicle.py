@@ -444,6 +444,15 @@ class ContactIntegrator:
         self.F = F
         self.contact_lost = delta <= 0.0
 
+    def _prepare_rail_rows(self, big, c, D):
+        """The wheel rows of the discretisation ``big`` that the substeps against the rail use."""
+        wd, n2, nw = self.wheel_dofs, 2 * self.n, self.nw
+        big_w = np.ascontiguousarray(big[wd])
+        Be = big_w[:, n2 + 3 * nw:] + np.eye(nw)          # d(delta*)/d e1 through the e1 input ...
+        Bt = np.ascontiguousarray(big_w[:, n2 + 2 * nw:n2 + 3 * nw])   # ... and through tg0 (times kap)
+        self._rail_rows = (big, big_w, c[wd].copy(), Be, Bt, np.diag(Be).copy(), np.diag(Bt).copy(),
+                           np.eye(nw) + D * self.k0)   # I + D diag(k0)
+
     def substep_with_rail(self, tau, e0, r1, u_free, C) -> bool:
         """One substep (tau <= h_max) against a compliant rail: the rail displacement at its end is
         u1 = u_free + C (F0 + F1)/2 (the rail's interface model for the mean force of the
@@ -458,11 +467,7 @@ class ContactIntegrator:
         big, c, Gg1, D, dD = self._disc(tau)
         wd, n2, nw = self.wheel_dofs, 2 * self.n, self.nw
         if getattr(self, "_rail_rows", (None,))[0] is not big:     # wheel rows of the discretisation
-            big_w = np.ascontiguousarray(big[wd])
-            Be = big_w[:, n2 + 3 * nw:] + np.eye(nw)          # d(delta*)/d e1 through the e1 input ...
-            Bt = np.ascontiguousarray(big_w[:, n2 + 2 * nw:n2 + 3 * nw])   # ... and through tg0 (times kap)
-            self._rail_rows = (big, big_w, c[wd].copy(), Be, Bt, np.diag(Be).copy(), np.diag(Bt).copy(),
-                               np.eye(nw) + D * self.k0)   # I + D diag(k0)
+            self._prepare_rail_rows(big, c, D)
         if self.use_jit and (jit := _jit.kernels("_jit_vehicle")) is not None:
             _, big_w, c_w, Be, Bt, dBe, dBt, Mk = self._rail_rows
             x1, F1 = np.empty(n2), np.empty(nw)
@@ -479,6 +484,32 @@ class ContactIntegrator:
             self.t += tau
             return True
         return self._substep_with_rail_numpy(tau, e0, r1, u_free, C)
+
+    def substeps_with_rail(self, tau, r, u0, u_free_seq, G, F_sub) -> int:
+        """K substeps of :meth:`substep_with_rail` against the rail's substep interface model
+        (see TrainModel.step_substeps) in one call of the compiled kernel: r (K + 1, nw) the
+        roughness at the substep ends, u0 the rail displacement at the start, F_sub (K, nw) filled
+        with the substeps' mean forces. Returns the substeps done (0 without the kernel or with a
+        wheel out of contact; fewer than K if a substep could not take this path: the caller goes
+        on from there with the state after those done)."""
+        jit = _jit.kernels("_jit_vehicle") if self.use_jit else None
+        if jit is None or self.contact_lost.any():
+            return 0
+        big, c, Gg1, D, dD = self._disc(tau)
+        if getattr(self, "_rail_rows", (None,))[0] is not big:
+            self._prepare_rail_rows(big, c, D)
+        _, big_w, c_w, Be, Bt, dBe, dBt, Mk = self._rail_rows
+        x1, F1, iters = np.empty(2 * self.n), np.empty(self.nw), np.zeros(1, np.int64)
+        done = jit.substeps_with_rail(tau, self.x, self.F, r, u0, u_free_seq, G, self.wheel_dofs, self._iG,
+                                      self._c15, self.k0, big, c, Gg1, D, dD, big_w, c_w, Be, Bt, dBe, dBt, Mk,
+                                      self.newton_tol_m ** 2, self._work, x1, F1, F_sub, iters)
+        if done:
+            self.newton_iterations += int(iters[0])
+            self.x, self.F = x1, F1
+            self.contact_lost = np.zeros(self.nw, bool)
+            self.contact_lost_in_step = np.zeros(self.nw, bool)
+            self.t += done * tau
+        return done
 
     def _substep_with_rail_numpy(self, tau, e0, r1, u_free, C) -> bool:
         """:meth:`substep_with_rail` in numpy (the reference of the compiled kernel)."""
