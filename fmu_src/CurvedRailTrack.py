@@ -126,6 +126,7 @@ class CurvedRailTrack(ModelSlave):
         config; none if 0), active with the parameter coupling.substeps = K. Lists are wheel-major:
         F_sub[i,k] at (i-1) K + k-1; C_sub[i,k,j] (j <= k) row by row."""
         self.K_sub = K
+        self._tri_flat = [k * K + j for k in range(K) for j in range(k + 1)]
         self.p.setdefault("coupling.substeps", 0)
         self._substeps = 0
         if K <= 0:
@@ -170,12 +171,56 @@ class CurvedRailTrack(ModelSlave):
                                     f"u_sub[{i + 1},k] = u_free_sub[{i + 1},k] + sum_j C_sub[{i + 1},k,j] F_sub[{i + 1},j]",
                         getter=self._get_before(self._interface_sub, self._C_sub, r)))
                     r += 1
+        # the model after the coming step, given the F_sub set for it (direct feedthrough)
+        self._u_next, self._u_free_sub_next = [0.0] * n, [0.0] * (n * K)
+        self._C_sub_next = [0.0] * (n * K * (K + 1) // 2)
+        self._next_of = None
+        self.STATE = self.STATE + ("_u_next", "_u_free_sub_next", "_C_sub_next")
+        for i in range(n):
+            self.register_variable(Real(f"u_next[{i + 1}]", causality=C.output, variability=V.continuous,
+                                        initial=I.exact,
+                                        description=f"Rail displacement under wheel {i + 1} at the end of the coming "
+                                                    f"step under the forces F_sub set for it (before doStep)",
+                                        getter=self._get_before(self._interface_next, self._u_next, i)))
+        for i in range(n):
+            for k in range(K):
+                self.register_variable(Real(
+                    f"u_free_sub_next[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
+                    description=f"As u_free_sub[{i + 1},{k + 1}], for the step after the coming one, given the F_sub "
+                                f"set for the coming one (the other wheels' forces then held at their last value)",
+                    getter=self._get_before(self._interface_next, self._u_free_sub_next, i * K + k)))
+        r = 0
+        for i in range(n):
+            for k in range(K):
+                for j in range(k + 1):
+                    self.register_variable(Real(
+                        f"C_sub_next[{i + 1},{k + 1},{j + 1}]", causality=C.output, variability=V.continuous,
+                        initial=I.exact, description=f"As C_sub[{i + 1},{k + 1},{j + 1}], for the step after the coming one "
+                                                     f"(independent of the inputs)",
+                        getter=self._get_before(self._interface_next, self._C_sub_next, r)))
+                    r += 1
         for q, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
             for k in range(K):
                 self.register_variable(Real(f"{name}_sub[{k + 1}]", causality=C.output, variability=V.continuous,
                                             initial=I.exact, description=f"Rail vertical {what} at the observation point "
                                                                          f"after internal step {k + 1} of the last step",
                                             getter=self._get(self._obs_sub, q * K + k)))
+
+    def _pack(self, G) -> list:
+        """G[k, j, i] (k >= j) in the order of the C_sub lists: wheel by wheel, row by row."""
+        return G.reshape(self.K_sub ** 2, self.n)[self._tri_flat].T.ravel().tolist()
+
+    def _interface_next(self):
+        """u_next, u_free_sub_next, C_sub_next for the F_sub now set (recomputed when they change or
+        after a step)."""
+        if self.model is None or (self._next_of is not None and self._next_of == self._F_sub):
+            return
+        K = self.K_sub
+        u_end, u_free, Cp = self.model.interface_after(np.array(self._F_sub).reshape(self.n, K), packed=True)
+        self._u_next[:] = u_end.tolist()
+        self._u_free_sub_next[:] = u_free.ravel().tolist()
+        self._C_sub_next[:] = Cp.ravel().tolist()
+        self._next_of = list(self._F_sub)
 
     def _interface_sub(self):
         """u_free_sub, C_sub of the coming step (computed on the first read after a step)."""
@@ -184,8 +229,7 @@ class CurvedRailTrack(ModelSlave):
         K = self.K_sub
         u_free, G = self.model.interface_substeps(K, self._sub_of)
         self._u_free_sub[:] = u_free.T.ravel().tolist()
-        tri = np.tril_indices(K)
-        self._C_sub[:] = G[tri[0], tri[1]].T.ravel().tolist()
+        self._C_sub[:] = self._pack(G)
         self._sub_of = None
 
     def _register_parameter(self, name, description, integer):
@@ -212,6 +256,7 @@ class CurvedRailTrack(ModelSlave):
         self._interface_of = self._ahead_of = F_last
         if self.K_sub:
             self._sub_of = F_last
+            self._next_of = None
 
     def _interface(self):
         """u_free and C of the coming step, from the state and forces of the last step (computed on
@@ -250,7 +295,7 @@ class CurvedRailTrack(ModelSlave):
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
-        self._interface_of = self._ahead_of = self._sub_of = None
+        self._interface_of = self._ahead_of = self._sub_of = self._next_of = None
 
     # -- FMI -------------------------------------------------------------------------------------
     def exit_initialization_mode(self):

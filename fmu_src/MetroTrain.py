@@ -194,8 +194,8 @@ class MetroTrain(ModelSlave):
             raise
         self._publish()
         self._kernel_logged = False
-        if self.K_sub:
-            self._tri = np.tril_indices(self.K_sub)
+        if self.K_sub:   # the diagonal C_rail_sub[i,k,k] in a wheel's row of the list
+            self._diag = np.array([k * (k + 1) // 2 + k for k in range(self.K_sub)])
 
     def _log_kernel(self, substep):
         if not self._kernel_logged and substep <= self.model.h_max * (1 + 1e-9):
@@ -208,13 +208,12 @@ class MetroTrain(ModelSlave):
         try:
             if self._substeps:       # the rail's substep interface model: implicit contact in every substep
                 K = self._substeps
-                G = np.zeros((K, K, self.n))
-                G[self._tri] = np.array(self._C_sub).reshape(self.n, -1).T
-                if not np.all(np.diagonal(G, axis1=0, axis2=1) > 0.0):
+                Cp = np.array(self._C_sub).reshape(self.n, -1)
+                if not Cp[:, self._diag].min() > 0.0:
                     raise ParameterError("C_rail_sub[i,k,k] must be > 0 (the rail's substep interface model "
                                          "connected) with coupling.substeps > 0")
-                F_sub = self.model.step_substeps(step_size, self._u, np.ascontiguousarray(np.array(self._u_free_sub).reshape(self.n, K).T), G)
-                self._F_sub[:] = F_sub.T.ravel().tolist()
+                F_sub = self.model.step_substeps(step_size, self._u, np.array(self._u_free_sub).reshape(self.n, K), Cp)
+                self._F_sub[:] = F_sub.ravel().tolist()
                 self._log_kernel(step_size / K)
             elif min(self._C) > 0.0:   # the rail's interface model is connected: implicit contact
                 self.model.step_interface(step_size, self._u, self._u_free, self._C)

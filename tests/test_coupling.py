@@ -68,22 +68,24 @@ def _monolithic(case, n_steps):
 
 
 def test_default_coupling_matches_monolithic(tmp_path):
-    # The case default: pipelined Gauss-Seidel with the rail's interface model (implicit contact
-    # in the vehicle FMU; the rail in a worker process, one step behind the vehicle) at 1e-4 s,
-    # one car, ISO 3095 limit roughness, 0.2 s from static equilibrium.
-    # Compared: the force the rail carries over each step (vehicle F_mean; monolithic F_rail, the
-    # trapezoidal mean (F_k + F_k+1)/2, the same quantity when h <= solver.h_max = 1e-4 s).
+    # The case default: pipelined Gauss-Seidel with the rail's substep interface model, a
+    # communication step of 5 internal steps of 1e-4 s (5e-4 s; implicit contact in every
+    # substep in the vehicle FMU; the rail in a worker process), one car, ISO 3095 limit
+    # roughness, 0.2 s from static equilibrium; a row per internal step.
+    # Compared: the force the rail carries over each internal step (vehicle F_sub; monolithic
+    # F_rail at 1e-4 s, the trapezoidal mean (F_k + F_k+1)/2, the same quantity).
     # Criterion of issue 6: rms error <= 1 % of the rms dynamic force over t >= 0.05 s (the
-    # first 0.05 s excluded only so the window is not dominated by the start). Measured 0.019 %
-    # with the rail FMU on the plain convolution (bench/bench_coupling.py: 0.021 % over 0.5 s),
-    # 0.033 % on the first ExpTailConvolution (its tail fit is not the monolithic's plain
-    # convolution), 0.10 % on the current one (8 ms exact + 16 poles; bench over 0.6 s), the
-    # same with the pipelined algorithm; the rest is the interface model's omission of the other
-    # wheels' force changes in a step.
+    # first 0.05 s excluded only so the window is not dominated by the start). Measured 0.109 %
+    # (as sequential Gauss-Seidel with the substep model, and as one internal step per
+    # communication step: 0.10 %); what remains is mostly the rail engine's tail fit (8 ms exact
+    # + 16 poles), not the monolithic solver's plain convolution, and the interface model's
+    # omission of the other wheels' force changes within a step. Earlier engines: 0.019 % on
+    # the plain convolution, 0.033 % on the first ExpTailConvolution.
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
     res = run_simulation(case, tmp_path / "run", progress=False)
     assert res.report.error is None
     assert res.summary["algorithm"] == "pipelined" and res.summary["interface_model"]
+    assert res.summary["substeps"] == 5 and res.summary["step_s"] == pytest.approx(5e-4)
     n = int(round(0.2 / 1e-4))
     F0, out, F_static = _monolithic(case, n)
     cols = res.columns
@@ -95,6 +97,7 @@ def test_default_coupling_matches_monolithic(tmp_path):
     dyn = np.sqrt(np.mean((out["F_rail_N"][sel] - F_static) ** 2))
     assert dyn > 500.0                                            # the roughness does excite the contact
     err = np.sqrt(np.mean((F_co[1:][sel] - out["F_rail_N"][sel]) ** 2)) / dyn
+    print(f"default: coupling error {100 * err:.3f} %")
     assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
@@ -140,17 +143,22 @@ def test_substeps_need_gauss_seidel_with_the_interface_model(tmp_path):
         run_simulation(case, tmp_path / "run", progress=False, algorithm="gauss-seidel", substeps=99)
 
 
-def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path):
+@pytest.mark.parametrize("K, bound", [(0, 5e-4), (5, 1e-9)])
+def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bound):
     # The pipelined algorithm (railcosim.pipelined; the default, checked against the monolithic
-    # solver above) against sequential Gauss-Seidel with the interface model on the same case:
-    # they differ only by the other wheels' lag-0 and lag-1 kernels acting on their force of the
-    # step before (measured 0.002 % of the rms dynamic force; bound 0.05 %). The rail's recorded
-    # outputs are its own (not the promises made to the vehicle): within 1e-3 of Gauss-Seidel's.
-    # With the rail in this process (the same arithmetic, sequentially) results.csv is identical.
+    # solver above) against sequential Gauss-Seidel with the interface model on the same case.
+    # K = 0 (one internal step per communication step, the two-step model): they differ only
+    # by the other wheels' lag-0 and lag-1 kernels acting on their force of the step before
+    # (measured 0.002 % of the rms dynamic force; bound 0.05 %). K = 5 (the substep model; the
+    # rail states the model of the next step from the forces it is given, before its step): the
+    # same linear algebra in another order, equal to round-off (bound 1e-9; measured ~1e-13).
+    # The rail's recorded outputs are its own (not the promises made to the vehicle): within
+    # 1e-3 of Gauss-Seidel's. With the rail in this process (the same arithmetic, sequentially)
+    # results.csv is identical.
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
     fmus = tmp_path / "fmus"
-    pipe = run_simulation(case, tmp_path / "pipe", progress=False, algorithm="pipelined", fmu_dir=fmus)
-    gs = run_simulation(case, tmp_path / "gs", progress=False, algorithm="gauss-seidel", fmu_dir=fmus)
+    pipe = run_simulation(case, tmp_path / "pipe", progress=False, algorithm="pipelined", fmu_dir=fmus, substeps=K)
+    gs = run_simulation(case, tmp_path / "gs", progress=False, algorithm="gauss-seidel", fmu_dir=fmus, substeps=K)
     assert pipe.report.error is None and pipe.summary["algorithm"] == "pipelined"
     F_pipe = np.array([pipe.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
     F_gs = np.array([gs.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
@@ -160,11 +168,12 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path):
     dyn = np.sqrt(np.mean((F_gs[sel] - F_gs[0]) ** 2))
     assert dyn > 500.0
     diff = np.sqrt(np.mean((F_pipe[sel] - F_gs[sel]) ** 2)) / dyn
-    assert diff < 5e-4, f"pipelined vs Gauss-Seidel {100 * diff:.4f} % of the dynamic force"
+    print(f"substeps {K}: pipelined vs Gauss-Seidel {diff:.3g} of the dynamic force")
+    assert diff < bound, f"pipelined vs Gauss-Seidel {100 * diff:.4f} % of the dynamic force"
     assert np.ptp(pipe.columns["obs_a_m_per_s2"]) > 0
     np.testing.assert_allclose(pipe.columns["u_rail_1_m"], gs.columns["u_rail_1_m"], rtol=1e-3)
     local = run_simulation(case, tmp_path / "local", progress=False, algorithm="pipelined", fmu_dir=fmus,
-                           rail_process=False)
+                           rail_process=False, substeps=K)
     assert local.report.error is None
     assert (tmp_path / "local" / "results.csv").read_text() == (tmp_path / "pipe" / "results.csv").read_text()
     split = pipe.summary["wall_split_s"]
@@ -267,11 +276,12 @@ def test_failure_mid_run_leaves_readable_partial_result(tmp_path):
     # in which the front wheel (s = -10.3 m + V t) reaches it, the vehicle's contact Newton
     # iteration cannot converge: the vehicle FMU's do_step returns fmi2Discard with a message.
     # Expected: the run stops in that step or the next one (failed_time = the failing step's
-    # start, in [t_wall - h, t_wall + h], t_wall from position and speed alone; the wheel reaches
+    # start, in [t_wall - H, t_wall + H] for the communication step H (the default: 5 internal
+    # steps of 1e-4 s), t_wall from position and speed alone; the wheel reaches
     # the wall 60 % into its step, and whether the iteration already fails on that last 40 %
     # depends on the rail engine: it did with the plain convolution, the next step with
     # ExpTailConvolution), results.csv
-    # holds every row up to the failure, results.json the error naming the vehicle FMU and the
+    # holds every row (one per internal step) up to the failure, results.json the error naming the vehicle FMU and the
     # time. (A 0.5 m wall is still integrated: 360 MN contact force, no failure.)
     s = np.array([-50.0, -10.005, -10.0, -9.99, -9.985, 50.0])
     r = np.array([0.0, 0.0, 1e3, 1e3, 0.0, 0.0])
@@ -285,10 +295,12 @@ def test_failure_mid_run_leaves_readable_partial_result(tmp_path):
     assert rep.error is not None and rep.failed_fmu == "vehicle"
     assert "FMU 'vehicle' failed in fmi2DoStep" in rep.error and "did not converge" in rep.error
     assert f"t = {rep.failed_time:.9g} s" in rep.error
-    assert t_wall - h - 1e-9 <= rep.failed_time <= t_wall + h + 1e-9
+    H, K = res.summary["step_s"], max(res.summary["substeps"], 1)
+    assert H == pytest.approx(K * h)
+    assert t_wall - H - 1e-9 <= rep.failed_time <= t_wall + H + 1e-9
     cols = _read_csv(tmp_path / "run" / "results.csv")
     t = cols["time_s"]
-    assert len(t) == rep.steps + 1                         # t = 0 and every completed step
+    assert len(t) == K * rep.steps + 1                     # t = 0 and every internal step of every completed step
     np.testing.assert_allclose(np.diff(t), h, rtol=1e-9)
     assert abs(t[-1] - rep.failed_time) < 1e-9
     assert np.all(np.isfinite(cols["F_contact_1_N"]))

@@ -33,7 +33,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from curvedrail.moving import moving_load_response  # noqa: E402
 from curvedrail.periodic import PeriodicTrack  # noqa: E402
-from curvedrail.track_model import TrackUnderTrain, metro_defaults, track_from_parameters  # noqa: E402
+from curvedrail.track_model import unpack_rows, TrackUnderTrain, metro_defaults, track_from_parameters  # noqa: E402
 
 N_WHEELS = 3
 S0 = [0.3, -2.2, -4.7]          # off the support lattice (phi != 0), 2.5 m apart
@@ -715,6 +715,40 @@ def test_substep_interface_model_is_exact_for_the_own_force_history(params, tmp_
             pred = u_free[:, i] + G[:, :, i] @ F_seq[:, i]
             assert np.abs(u_seq[:, i] - pred).max() < 1e-12 * np.abs(u_seq[:, i]).max()
         core.step(DT, F_last * (1 + 0.1 * start))
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_model_after_the_coming_step_is_exact(params, tmp_path, jit):
+    # interface_after(F_seq): given every wheel's forces over the coming K steps, the
+    # displacement after them and the substep model of the K steps after those (the others held
+    # at F_seq[-1]), without stepping. Reference: the engine stepped with F_seq, then with the
+    # own forces of one wheel varied over the next K steps (others held). The compiled kernel
+    # evaluates the kernels directly; the numpy fallback steps and goes back: both against the
+    # same stepping. Tolerance: round-off, 1e-12 of the displacement.
+    core = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    core.conv.use_jit = jit
+    F = _forces(40, 12)
+    core.initialize(F[0])
+    for Fk in F[1:]:
+        core.step(DT, Fk)
+    rng = np.random.default_rng(8)
+    K = 4
+    F_seq = F[-1] * (1.0 + 0.3 * rng.standard_normal((K, N_WHEELS)))
+    state = core.get_state()
+    u_end, u_free, G = core.interface_after(F_seq)
+    u_e2, uf_w, Cp = core.interface_after(np.ascontiguousarray(F_seq.T), packed=True)   # the FMU's layout
+    assert np.array_equal(u_e2, u_end) and np.array_equal(uf_w.T, u_free) and np.array_equal(unpack_rows(Cp, K), G)
+    after = core.get_state()
+    assert np.array_equal(after["conv"]["buffer"], state["conv"]["buffer"]) and after["conv"]["k"] == state["conv"]["k"]
+    u1 = core.step_sequence(F_seq)[-1]
+    assert np.abs(u1 - u_end).max() < 1e-12 * np.abs(u1).max()
+    mid = core.get_state()
+    for i in range(N_WHEELS):
+        F2 = np.tile(F_seq[-1], (K, 1))
+        F2[:, i] *= 1.0 + 0.5 * rng.standard_normal(K)
+        u2 = core.step_sequence(F2)[:, i]
+        core.set_state(mid)
+        assert np.abs(u2 - (u_free[:, i] + G[:, :, i] @ F2[:, i])).max() < 1e-12 * np.abs(u2).max()
 
 
 def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):

@@ -379,6 +379,43 @@ def test_compiled_substep_with_rail_equals_the_numpy_code():
     np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())
 
 
+def test_substeps_in_one_kernel_call_equal_the_substep_loop():
+    # TrainModel.step_substeps runs the K substeps of a communication step in one call of the
+    # compiled kernel (_jit_vehicle.substeps_with_rail). Reference: the same steps one substep at
+    # a time through step_interface (the fallback loop, taken when the kernel is off), on the
+    # six-car train with rough wheels against a substep model whose free displacement swings
+    # 40 µm at 90 Hz and whose lag kernels couple the substeps (G[m, j] = 2e-10 * 0.7^(m - j)).
+    # Same arithmetic per substep, in another order: forces within 1e-6 N of 70 kN, states to
+    # round-off, the same Newton iterations. Also: the substeps' mean forces average to F_mean.
+    pytest.importorskip("numba")
+    from curvedrail.train_model import TrainModel, metro_defaults as train_defaults
+
+    p = train_defaults()
+    p.update({"roughness.type": 1, "roughness.seed": 3})
+    jit, ref = TrainModel(p, 6), TrainModel(p, 6)
+    jit.initialize(1e-3)
+    ref.initialize(1e-3)
+    ref.integrator.use_jit = False                 # no kernel: the loop of step_interface
+    n, K, dt = jit.n_wheels, 5, 1e-4
+    Cp = np.array([[2e-10 * 0.7 ** (m - j) for m in range(K) for j in range(m + 1)]] * n)
+    u_a = u_b = np.full(n, 1e-3 + 2e-10 * 7e4)
+    F_a, F_b = [], []
+    for step in range(80):
+        t = (step * K + 1 + np.arange(K)) * dt
+        uf = 1e-3 + 40e-6 * np.sin(2 * np.pi * 90.0 * t[None, :] + np.arange(n)[:, None])   # (n, K)
+        Fa, Fb = jit.step_substeps(K * dt, u_a, uf, Cp), ref.step_substeps(K * dt, u_b, uf, Cp)
+        np.testing.assert_allclose(Fa.mean(axis=1), jit.F_mean, rtol=1e-14)
+        G_last = Cp[:, K * (K - 1) // 2:]
+        u_a, u_b = uf[:, -1] + (G_last * Fa).sum(axis=1), uf[:, -1] + (G_last * Fb).sum(axis=1)
+        F_a.append(Fa)
+        F_b.append(Fb)
+    F_a, F_b = np.array(F_a), np.array(F_b)
+    assert np.ptp(F_b) > 1e3
+    assert np.abs(F_a - F_b).max() < 1e-6
+    assert jit.integrator.newton_iterations == ref.integrator.newton_iterations > 0
+    np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())
+
+
 def test_car_accelerations_equal_the_full_evaluation():
     # TrainModel.car_accelerations evaluates only the carbody and bogie rows of
     # (f - K q - C v)/m. Reference: ContactIntegrator.accelerations (every DOF, with the contact

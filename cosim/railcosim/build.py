@@ -103,9 +103,15 @@ def _strip_pycache(fmu: Path):
     tmp.replace(fmu)
 
 
+#: Outputs with direct feedthrough (name prefix -> the prefix of the inputs they depend on): the
+#: rail's model after the coming step depends on the forces F_sub set for it.
+FEEDTHROUGH = {"u_next[": "F_sub[", "u_free_sub_next[": "F_sub["}
+
+
 def postprocess_model_description(fmu: Path, units: dict[str, str], no_feedthrough: bool = True,
                                   default_experiment: dict | None = None):
-    """Add UnitDefinitions and units, output dependencies and a default experiment in place."""
+    """Add UnitDefinitions and units, output dependencies (none, except :data:`FEEDTHROUGH`) and a
+    default experiment in place."""
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as z:
         xml = z.read("modelDescription.xml")
@@ -137,8 +143,16 @@ def postprocess_model_description(fmu: Path, units: dict[str, str], no_feedthrou
     if no_feedthrough:
         outputs = root.find("ModelStructure/Outputs")
         if outputs is not None:
+            svs = list(root.find("ModelVariables"))
+            inputs = {src: [str(k + 1) for k, v in enumerate(svs) if v.get("name").startswith(src)
+                            and v.get("causality") == "input"] for src in set(FEEDTHROUGH.values())}
             for unk in outputs:
-                unk.set("dependencies", "")
+                name = svs[int(unk.get("index")) - 1].get("name")
+                src = next((s for p, s in FEEDTHROUGH.items() if name.startswith(p)), None)
+                deps = inputs[src] if src else []
+                unk.set("dependencies", " ".join(deps))
+                if deps:
+                    unk.set("dependenciesKind", " ".join(["fixed"] * len(deps)))
     ET.indent(root)
     data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
     tmp = fmu.with_suffix(".tmp")
@@ -175,7 +189,10 @@ def rail_units(n_wheels: int, substeps: int = 0) -> dict[str, str]:
                       f"phi[{i}]": "rad",
                       f"u_free[{i}]": "m", f"C[{i}]": "m/N"})
     units.update({"obs.u": "m", "obs.v": "m/s", "obs.a": "m/s2"})
-    units.update(substep_units({"F_sub": "N", "u_sub": "m", "u_free_sub": "m", "C_sub3": "m/N"}, n_wheels, substeps))
+    units.update(substep_units({"F_sub": "N", "u_sub": "m", "u_free_sub": "m", "C_sub3": "m/N", "u_free_sub_next": "m",
+                                "C_sub_next3": "m/N"}, n_wheels, substeps))
+    if substeps:
+        units.update({f"u_next[{i}]": "m" for i in range(1, n_wheels + 1)})
     for k in range(1, substeps + 1):
         units.update({f"obs.u_sub[{k}]": "m", f"obs.v_sub[{k}]": "m/s", f"obs.a_sub[{k}]": "m/s2"})
     return units

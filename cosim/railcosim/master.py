@@ -117,25 +117,42 @@ class SubstepRecorder(Recorder):
     def due(self, steps_done: int) -> bool:
         return True
 
-    def record(self, t: float):
-        plain = np.concatenate([s.get_real(refs) for s, refs, _ in self._plan]) if self._plan else np.zeros(0)
+    def read(self, slave_name: str | None = None) -> dict:
+        """The values to record, now, of one slave (or all): {"plain": [...], "sub": [...]} arrays
+        by plan entry (for a master that records one FMU's outputs later than the other's)."""
+        return {"plain": [s.get_real(refs) if slave_name in (None, s.name) else None for s, refs, _ in self._plan],
+                "sub": [s.get_real(refs) if slave_name in (None, s.name) else None for s, refs in self._sub_plan]}
+
+    @staticmethod
+    def merge(*parts: dict) -> dict:
+        """Combine :meth:`read` results of different slaves."""
+        return {k: [next((p[k][i] for p in parts if p[k][i] is not None), None) for i in range(len(parts[0][k]))]
+                for k in ("plain", "sub")}
+
+    def record(self, t: float, values: dict | None = None):
+        """Add the rows up to t (one at the start, then one per internal step of the last step),
+        from ``values`` (:meth:`read`, :meth:`merge`) or read now."""
+        values = values or self.read()
+        plain = np.concatenate(values["plain"]) if values["plain"] else np.zeros(0)
         if self._last is None:                 # the start: one row
             self._last, self._t_last = plain, t
             self.times.append(t)
             self.rows.append(plain)
             return
         K = self.substeps
-        sub = (np.concatenate([s.get_real(refs) for s, refs in self._sub_plan]).reshape(-1, K)
-               if self._sub_plan else np.zeros((0, K)))
-        tau = (t - self._t_last) / K
-        for k in range(1, K + 1):
-            self._count += 1
-            if self._count % self.every:
-                continue
-            row = np.where(self._hold, plain, self._last + (k / K) * (plain - self._last))
-            row[self._sub_cols] = sub[:, k - 1]
-            self.times.append(t if k == K else self._t_last + k * tau)
-            self.rows.append(row)
+        sub = np.concatenate(values["sub"]).reshape(-1, K) if values["sub"] else np.zeros((0, K))
+        k = np.arange(1, K + 1)
+        keep = (self._count + k) % self.every == 0
+        self._count += K
+        if keep.any():
+            k = k[keep]
+            frac = (k / K)[:, None]
+            block = np.where(self._hold, plain, self._last + frac * (plain - self._last))   # (rows, columns)
+            block[:, self._sub_cols] = sub[:, k - 1].T
+            times = self._t_last + k * ((t - self._t_last) / K)
+            times[k == K] = t
+            self.times.extend(times.tolist())
+            self.rows.extend(block)
         self._last, self._t_last = plain, t
 
 

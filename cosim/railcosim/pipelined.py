@@ -201,3 +201,95 @@ class PipelinedMaster(Master):
             self.t = t0 + n_steps * h
             if n_steps % recorder.every == 0:
                 self._record(recorder, self.t, rail.get_real(self._rail_read), F_prev, veh_vals)
+
+
+class PipelinedSubstepMaster(PipelinedMaster):
+    """The pipelined algorithm with the substep interface (communication steps of K internal
+    steps of the rail). The rail FMU, given the forces F_sub of its coming step, states at once
+    (outputs with direct feedthrough, read between its setReal and its doStep) the displacement
+    at that step's end and the substep model of the step after it: u_next[i],
+    u_free_sub_next[i,k], C_sub_next[i,k,j]. So the master sends the vehicle's forces of step n to
+    the rail, takes that model back (a short round trip: no convolution step is needed for it) and
+    runs the vehicle's step n + 1 while the rail takes its step n in its worker process. The
+    compliances C_sub_next do not depend on the forces: they come with the rail's outputs after
+    its step n − 1, off the round trip. The numbers are those of sequential Gauss–Seidel with the
+    substep interface (the same linear rail, evaluated before instead of after its step).
+    ``roles``: "F_veh", "F_rail" (the forces, vehicle outputs and rail inputs, wheel-major),
+    "veh_in" (the vehicle's u_rail, u_rail_free_sub, C_rail_sub), "early" (u_next,
+    u_free_sub_next), "C_next" (C_sub_next) and "first" (u, u_free_sub, C_sub: the model of the
+    first step)."""
+
+    def __init__(self, slaves, connections, roles: dict, substeps: int, step: float = 5e-4, parameters=None):
+        super().__init__(slaves, connections, roles, step=step, parameters=parameters)
+        self.substeps = int(substeps)
+
+    def _refs(self):
+        r, v, q = self.slaves["rail"], self.slaves["vehicle"], self.roles
+        self._F_veh, self._F_rail = v.refs(q["F_veh"]), r.refs(q["F_rail"])
+        self._veh_in_refs, self._early, self._first = v.refs(q["veh_in"]), r.refs(q["early"]), r.refs(q["first"])
+        self._C_next = r.refs(q["C_next"])
+
+    def _group_reads(self, recorder):
+        """One read per FMU and step: the vehicle's [F_sub | recorded], the rail's recorded
+        outputs (its late reply); the rail's early outputs are read on their own."""
+        v, r = self.slaves["vehicle"], self.slaves["rail"]
+        v.group_reads([self._F_veh] + [refs for s, refs in recorder.reads() if s is v])
+        r.group_reads([self._C_next] + [refs for s, refs in recorder.reads() if s is r])
+
+    def _loop(self, t_end, recorder, wall0, bar):
+        rail, veh = self.slaves["rail"], self.slaves["vehicle"]
+        remote = hasattr(rail, "step_async")
+        h = self.h
+        n_steps = int(round((t_end - self.t) / h))
+        self.initialize(self.t, t_end)
+        self._t_init = _time.perf_counter() - wall0
+        for s in self.slaves.values():
+            s.io_wall_init_s = s.io_wall_s
+        self._refs()
+        recorder.attach(self.slaves)
+        self._group_reads(recorder)
+        t0 = self.t
+        recorder.record(t0)
+        first = rail.get_real(self._first)          # u, u_free_sub, C_sub for the first step
+        nu = len(first) - len(self._C_next)
+        u_model = first[:nu]                        # u at the start, u_free_sub of the step
+        C = {0: first[nu:], 1: rail.get_real(self._C_next)}     # C_sub by step
+        veh_rec = None
+        for n in range(n_steps):
+            t = t0 + n * h
+            veh.set_real(self._veh_in_refs, np.concatenate((u_model, C.pop(n))))
+            ts = _time.perf_counter()
+            try:
+                veh.do_step(t, h)
+            except FMUError:               # the rail's step n - 1 in flight: let it finish, record it
+                if n > 0 and remote:
+                    rail.step_wait()
+                    self._done, self.t = n, t
+                    recorder.record(t, recorder.merge(veh_rec, recorder.read("rail")))
+                raise
+            self.step_wall["vehicle"] += _time.perf_counter() - ts
+            F = veh.get_real(self._F_veh)
+            if n > 0 and remote:           # the rail's step n - 1 (it ran during the vehicle's step n)
+                rail.step_wait()
+                self._done, self.t = n, t
+                recorder.record(t, recorder.merge(veh_rec, recorder.read("rail")))
+                C[n + 1] = rail.get_real(self._C_next)
+            veh_rec = recorder.read("vehicle")
+            if remote:
+                rail.step_async(t, h, self._F_rail, F, early_refs=self._early)
+                u_model = rail.early_wait()
+            else:                          # the same sequence in this process
+                rail.set_real(self._F_rail, F)
+                u_model = rail.get_real(self._early)
+                ts = _time.perf_counter()
+                rail.do_step(t, h)
+                self.step_wall["rail"] += _time.perf_counter() - ts
+                self._done, self.t = n + 1, t + h
+                recorder.record(t + h, recorder.merge(veh_rec, recorder.read("rail")))
+                C[n + 2] = rail.get_real(self._C_next)
+            if bar is not None and n % 100 == 99:
+                bar.update(100)
+        if n_steps > 0 and remote:         # drain: the rail's last step
+            rail.step_wait()
+            self._done, self.t = n_steps, t0 + n_steps * h
+            recorder.record(self.t, recorder.merge(veh_rec, recorder.read("rail")))

@@ -39,8 +39,9 @@ class _Channel:
     """One end of the pipe: messages are bytes, either a step (b"S" + float64 values) or a pickle.
     ``recv`` polls for up to _SPIN_S before it blocks."""
 
-    def __init__(self, conn):
+    def __init__(self, conn, spin_s: float | None = None):
         self.conn = conn
+        self.spin_s = _SPIN_S if spin_s is None else spin_s
         if hasattr(select, "poll"):
             p = select.poll()
             p.register(conn.fileno(), select.POLLIN)
@@ -58,7 +59,7 @@ class _Channel:
         """A pickled message (unpickled), or the float64 array of a step message."""
         poll = self._poll
         if not poll(0):
-            t_end = _time.perf_counter() + _SPIN_S
+            t_end = _time.perf_counter() + self.spin_s
             while not poll(0):
                 if _time.perf_counter() > t_end:
                     poll()                  # block
@@ -80,14 +81,14 @@ def _error(exc) -> tuple:
 
 def _serve(conn, name: str, path: str, unzip_dir: str | None):
     """Worker process: load the FMU and execute the master's messages until 'quit'."""
-    conn = _Channel(conn)
+    conn = _Channel(conn, float(os.environ.get("CURVEDRAIL_WORKER_SPIN_S", _SPIN_S)))
     try:
         s = Slave.load(name, Path(path), unzip_dir)
     except BaseException as exc:  # noqa: BLE001 - reported to the master
         conn.send(_error(exc))
         return
     conn.send(("ok", s.unzip_dir))
-    step_wall, in_refs, out_refs = 0.0, None, None
+    step_wall, in_refs, out_refs, early_refs = 0.0, None, None, None
     while True:
         try:
             msg = conn.recv()
@@ -96,6 +97,11 @@ def _serve(conn, name: str, path: str, unzip_dir: str | None):
         if isinstance(msg, np.ndarray):             # a step: [t, h, inputs...] -> the outputs
             try:
                 s.set_real(in_refs, msg[2:])
+                if early_refs is not None:          # outputs that depend on these inputs, before the step
+                    t0 = _time.perf_counter()
+                    early = s._read(early_refs)
+                    s.io_wall_s += _time.perf_counter() - t0
+                    conn.send_values(early)
                 t0 = _time.perf_counter()
                 s.do_step(float(msg[0]), float(msg[1]))
                 step_wall += _time.perf_counter() - t0
@@ -107,6 +113,7 @@ def _serve(conn, name: str, path: str, unzip_dir: str | None):
         try:
             if kind == "step_setup":                # the value references of the steps to come
                 in_refs, out_refs = msg[1], msg[2]
+                early_refs = msg[3] if len(msg) > 3 else None
                 reply = ("ok", None)
             elif kind == "call":                    # an fmpy FMU2Slave method through Slave.call
                 _, what, fname, args = msg
@@ -201,7 +208,7 @@ class RemoteSlave:
         self.log: list = []
         self.io_wall_s = self.io_wall_init_s = self.step_wall_s = 0.0
         self._cache, self._cache_index, self._pending = None, {}, None
-        self._step_key, self._step_buf = None, None
+        self._step_key, self._step_buf, self._early = None, None, False
         conn, self._proc = _start_worker(name, str(path), unzip_dir)
         self._conn = _Channel(conn)
         self.unzip_dir = self._reply("fmi2Instantiate")
@@ -284,14 +291,18 @@ class RemoteSlave:
         self._method("do_step", t, h)
         self.time = t + h
 
-    def step_async(self, t: float, h: float, in_refs, values):
-        """Start set_real(in_refs, values) + doStep(t, h) + the grouped read in the worker."""
+    def step_async(self, t: float, h: float, in_refs, values, early_refs=None):
+        """Start set_real(in_refs, values) + doStep(t, h) + the grouped read in the worker. With
+        ``early_refs``, the worker reads those outputs between the set_real and the doStep and
+        sends them at once: collect them with :meth:`early_wait` while the step runs."""
         if self._pending is not None:
             raise RuntimeError(f"FMU '{self.name}': a step is already in flight")
-        key = np.asarray(in_refs, dtype=np.uint32).tobytes()
+        early = None if early_refs is None else np.asarray(early_refs, dtype=np.uint32)
+        key = np.asarray(in_refs, dtype=np.uint32).tobytes() + b"|" + (b"" if early is None else early.tobytes())
         if key != self._step_key:
-            self._rpc("step_setup", ("step_setup", np.frombuffer(key, dtype=np.uint32).copy(), self._group))
+            self._rpc("step_setup", ("step_setup", np.asarray(in_refs, dtype=np.uint32).copy(), self._group, early))
             self._step_key = key
+        self._early = early is not None
         self._cache = None
         self.time = t
         buf = self._step_buf
@@ -305,8 +316,19 @@ class RemoteSlave:
             raise self._died("fmi2DoStep") from None
         self._pending = t + h
 
+    def early_wait(self) -> np.ndarray:
+        """The early outputs of the step in flight (see step_async)."""
+        self._early = False
+        try:
+            return self._reply("fmi2GetReal")
+        except FMUError:
+            self._pending = None            # the worker skipped the step
+            raise
+
     def step_wait(self):
         """Wait for the step started by step_async; its outputs then serve get_real."""
+        if self._early:                     # not collected: drop them
+            self.early_wait()
         t_next, self._pending = self._pending, None
         self._cache = self._reply("fmi2DoStep")
         self.time = t_next

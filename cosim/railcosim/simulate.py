@@ -228,18 +228,45 @@ def substep_connections(n: int, K: int) -> list[Connection]:
 
 def _resolve_substeps(case, sim, substeps, algorithm, asked, use_interface):
     """(K, note): the substeps of the run (0: one internal step per communication step). They
-    need Gauss–Seidel with the interface model; the case's own value gives way (with a note) to an
-    algorithm asked for, an explicit ``substeps`` does not (error)."""
+    need Gauss–Seidel (sequential or pipelined) with the interface model: an explicit
+    ``substeps`` that cannot run is an error, the case's own value gives way (with a note)."""
     from .build import substeps_of
 
     K = substeps_of({"simulation": {"substeps": sim.get("substeps", 0) if substeps is None else substeps}})
-    if K and (algorithm != "gauss-seidel" or not use_interface):
-        why = (f"simulation.substeps = {K} (a communication step of {K} internal steps of the rail) needs "
-               f"algorithm 'gauss-seidel' with the rail's interface model")
-        if substeps is not None or asked is None:
-            raise cases.ParameterError(f"{why}; got algorithm {algorithm!r}, interface model {use_interface}")
-        return 0, f"{why}: ran {algorithm!r} with one internal step per communication step"
+    if K and (algorithm not in ("gauss-seidel", "pipelined") or not use_interface):
+        return _substeps_conflict(K, substeps is not None, f"algorithm {algorithm!r}, interface model {use_interface}")
     return K, None
+
+
+def _substeps_conflict(K: int, explicit: bool, got: str):
+    why = (f"simulation.substeps = {K} (a communication step of {K} internal steps of the rail) needs "
+           f"algorithm 'pipelined' or 'gauss-seidel' with the rail's interface model and a vehicle FMU with the "
+           f"substep interface (coupling.substeps, u_rail_free_sub, C_rail_sub, F_sub)")
+    if explicit:
+        raise cases.ParameterError(f"{why}; got {got}")
+    return 0, f"{why}; got {got}: ran with one internal step per communication step"
+
+
+def _pipelined_substep_master(rail, vehicle, n, K, con, h, params):
+    """The pipelined algorithm with the substep interface (railcosim.pipelined.PipelinedSubstepMaster)."""
+    from .pipelined import PipelinedSubstepMaster
+
+    W, Ks = range(1, n + 1), range(1, K + 1)
+    tri = [(k, j) for k in Ks for j in range(1, k + 1)]
+
+    def names(u, uf, C):
+        return ([f"{u}[{i}]" for i in W] + [f"{uf}[{i},{k}]" for i in W for k in Ks]
+                + [f"{C}[{i},{k},{j}]" for i in W for k, j in tri])
+    if f"u_next[{n}]" not in rail.vrs:
+        rail.terminate()
+        raise cases.ParameterError(f"simulation.algorithm = 'pipelined' with simulation.substeps = {K} is invalid with "
+                                   f"this rail FMU: it has no u_next[i], u_free_sub_next, C_sub_next")
+    roles = {"F_veh": [f"F_sub[{i},{k}]" for i in W for k in Ks], "F_rail": [f"F_sub[{i},{k}]" for i in W for k in Ks],
+             "veh_in": names("u_rail", "u_rail_free_sub", "C_rail_sub"),
+             "early": names("u_next", "u_free_sub_next", "C_sub_next")[:n * (K + 1)],
+             "C_next": names("u_next", "u_free_sub_next", "C_sub_next")[n * (K + 1):],
+             "first": names("u", "u_free_sub", "C_sub")}
+    return PipelinedSubstepMaster({"rail": rail, "vehicle": vehicle}, con, roles, K, step=h, parameters=params)
 
 
 def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step: float | None = None,
@@ -283,14 +310,14 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     mapping = coupling_mapping(case, vehicle)
     use_interface = interface if interface is not None else bool(sim.get("interface", True))
     use_interface = use_interface and bool(mapping["interface_displacement"]) and bool(mapping["interface_compliance"])
-    if K and not vehicle_has_substeps(vehicle, K):
-        raise cases.ParameterError(f"simulation.substeps = {K} is invalid with this vehicle FMU: it has no substep "
-                                   f"interface (coupling.substeps, u_rail_free_sub, C_rail_sub, F_sub)")
+    if K and not (use_interface and vehicle_has_substeps(vehicle, K)):   # built for K, runs with one
+        K, note = _substeps_conflict(K, substeps is not None, "a vehicle FMU or mapping without it")
+        h = dt_rail
     if algorithm == "pipelined" and not use_interface and asked is None:   # the case's default cannot run
         algorithm = "gauss-seidel"
-        note = ("the case's algorithm 'pipelined' needs the rail's interface model connected to the vehicle "
-                "(coupling.mapping interface_displacement and interface_compliance, simulation.interface): "
-                "ran 'gauss-seidel'")
+        note = "; ".join(x for x in (note, "the case's algorithm 'pipelined' needs the rail's interface model "
+                                           "connected to the vehicle (coupling.mapping interface_displacement and "
+                                           "interface_compliance, simulation.interface): ran 'gauss-seidel'") if x)
     if algorithm == "pipelined" and rail_process:   # the rail in its worker process (which extracts it)
         from .remote import RemoteSlave
         rail = RemoteSlave.load("rail", paths["rail"], str(unpacked / "rail"))
@@ -302,7 +329,9 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     if K:
         params = {"rail": {"coupling.substeps": K},
                   "vehicle": {**params.get("vehicle", {}), "coupling.substeps": K}}
-    if algorithm == "pipelined":
+    if algorithm == "pipelined" and K:
+        master = _pipelined_substep_master(rail, vehicle, n, K, con, h, params)
+    elif algorithm == "pipelined":
         master = _pipelined_master(rail, vehicle, n, con, use_interface, mapping, h, params)
         rail = master.slaves["rail"]
     else:

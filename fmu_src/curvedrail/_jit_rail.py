@@ -161,6 +161,55 @@ def interface_substeps(F_last, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y
                         u_free[m, i] += Kfine[row, m - j] * Fs
 
 
+@njit(cache=True, nogil=True)
+def interface_after(F_w, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y_out, z, tail, u_end, u_free, Cp):
+    """TrackUnderTrain.interface_after for the forces F_w[i, j] (wheel i, j-th of the coming K
+    steps): the displacement after them into u_end (n), and the substep model of the K steps
+    after those (as interface_substeps, the others' forces held at F_w[:, K - 1]) wheel by wheel:
+    u_free[i, m] (n, K) and the own kernels packed by rows, Cp[i, m (m + 1) / 2 + j] for j <= m
+    (n, K (K + 1) / 2). Requires 2 K <= the exact part."""
+    n, K = F_w.shape
+    L = 2 * K
+    M, _, S = rows.shape
+    P = z.shape[0]
+    mem = Y_out.shape[0]
+    Yi = np.empty(P, dtype=np.complex128)
+    tmp = np.empty(L)
+    for i in range(n):
+        for p in range(P):
+            Yi[p] = Y[i, p]
+        for m in range(L):
+            ui = buf[i, h + m]
+            if tail:
+                yo = (k + m) % mem
+                for p in range(P):
+                    Yi[p] = Yi[p] * z[p] + Y_out[yo, i, p]
+                    ui += Yi[p].real
+            tmp[m] = ui
+        for j in range(K):                       # the coming step: every wheel's given forces
+            q = (k + j) % M
+            for s in range(S):
+                row = rows[q, i, s]
+                Fs = F_w[slot_src[i, s], j]
+                for m in range(j, L):
+                    tmp[m] += Kfine[row, m - j] * Fs
+        for j in range(K, L):                    # the step after: own kernels, the others held
+            q = (k + j) % M
+            for s in range(S):
+                row = rows[q, i, s]
+                if s == self_slot[i]:
+                    for m in range(j, L):
+                        mm = m - K
+                        Cp[i, mm * (mm + 1) // 2 + j - K] = Kfine[row, m - j]
+                else:
+                    Fs = F_w[slot_src[i, s], K - 1]
+                    for m in range(j, L):
+                        tmp[m] += Kfine[row, m - j] * Fs
+        u_end[i] = tmp[K - 1]
+        for m in range(K):
+            u_free[i, m] = tmp[K + m]
+
+
 def warm_up():
     """Compile (or load from numba's cache) the kernels for the argument types the engine uses."""
     n, S, f, P = 2, 2, 3, 2
@@ -181,5 +230,9 @@ def warm_up():
                        np.zeros((3, f)), np.zeros(n, dtype=np.int64), np.zeros((n, 2 * f)), 0,
                        np.zeros((n, P), dtype=np.complex128), np.zeros((4, n, P), dtype=np.complex128),
                        np.zeros(P, dtype=np.complex128), True, np.zeros((2, n)), np.zeros((2, 2, n)))
+    interface_after(np.ones((n, 1)), np.zeros((n, S), dtype=np.int64), np.zeros((3, n, S), dtype=np.int64), 0,
+                    np.zeros((3, f)), np.zeros(n, dtype=np.int64), np.zeros((n, 2 * f)), 0,
+                    np.zeros((n, P), dtype=np.complex128), np.zeros((4, n, P), dtype=np.complex128),
+                    np.zeros(P, dtype=np.complex128), True, np.zeros(n), np.zeros((n, 1)), np.zeros((n, 1)))
     observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
                   np.zeros((10, 4)), np.zeros(8), 0)

@@ -107,16 +107,17 @@ def substep_with_rail(tau, x0, F0, e0, r1, u_free, C, wd, iG, c15, k0, big, c, G
 
 
 @njit(cache=True, nogil=True)
-def substeps_with_rail(tau, x0, F0, r, u0, u_free_seq, G, wd, iG, c15, k0, big, c, Gg1, D, dD,
+def substeps_with_rail(tau, x0, F0, r, u0, uf_w, Cp, wd, iG, c15, k0, big, c, Gg1, D, dD,
                        big_w, c_w, Be, Bt, dBe, dBt, Mk, tol2, w, x_out, F_out, F_sub, iters):
-    """K = len(u_free_seq) substeps of :func:`substep_with_rail` against the rail's substep
-    interface model (TrainModel.step_substeps): substep m sees u_free = u_free_seq[m] +
-    Σ_{j<m} G[m, j] F_sub[j], C = G[m, m], the rail at its start at the promised displacement
+    """K = uf_w.shape[1] substeps of :func:`substep_with_rail` against the rail's substep
+    interface model (TrainModel.step_substeps), given wheel by wheel as the FMU lists hold it:
+    substep m sees u_free = uf_w[i, m] + Σ_{j<m} G[m, j] F_sub[i, j], C = G[m, m], with
+    G[m, j] = Cp[i, m (m + 1) / 2 + j], the rail at its start at the promised displacement
     (u0 for m = 0) and the roughness r[m] -> r[m + 1]. Writes the state and end forces after the
-    substeps done into x_out, F_out, their mean forces into F_sub, the Newton corrections into
-    iters[0]; returns the substeps done (< K if one failed: the caller goes on from there)."""
-    K = u_free_seq.shape[0]
-    nw = F0.shape[0]
+    substeps done into x_out, F_out, their mean forces into F_sub (nw, K), the Newton
+    corrections into iters[0]; returns the substeps done (< K if one failed: the caller goes on
+    from there)."""
+    nw, K = uf_w.shape
     x = x0.copy()
     F = F0.copy()
     u = u0.copy()
@@ -127,12 +128,13 @@ def substeps_with_rail(tau, x0, F0, r, u0, u_free_seq, G, wd, iG, c15, k0, big, 
     F_new = np.empty(nw)
     iters[0] = 0
     for m in range(K):
+        row = m * (m + 1) // 2
         for i in range(nw):
-            acc = u_free_seq[m, i]
+            acc = uf_w[i, m]
             for j in range(m):
-                acc += G[m, j, i] * F_sub[j, i]
+                acc += Cp[i, row + j] * F_sub[i, j]
             uf[i] = acc
-            C[i] = G[m, m, i]
+            C[i] = Cp[i, row + m]
             e0[i] = r[m, i] - u[i]
         it = substep_with_rail(tau, x, F, e0, r[m + 1], uf, C, wd, iG, c15, k0, big, c, Gg1, D, dD,
                                big_w, c_w, Be, Bt, dBe, dBt, Mk, tol2, w, x_new, F_new)
@@ -142,8 +144,8 @@ def substeps_with_rail(tau, x0, F0, r, u0, u_free_seq, G, wd, iG, c15, k0, big, 
             return m
         iters[0] += it
         for i in range(nw):
-            F_sub[m, i] = 0.5 * (F[i] + F_new[i])
-            u[i] = uf[i] + C[i] * F_sub[m, i]
+            F_sub[i, m] = 0.5 * (F[i] + F_new[i])
+            u[i] = uf[i] + C[i] * F_sub[i, m]
             F[i] = F_new[i]
         x[:] = x_new
     x_out[:] = x

@@ -126,6 +126,16 @@ def wheel_positions_from(p: dict, n: int) -> np.ndarray:
     return s
 
 
+def unpack_rows(Cp, K: int) -> np.ndarray:
+    """G[m, j, i] (K, K, n), zero above the diagonal, from its rows packed wheel by wheel:
+    Cp[i, m (m + 1) / 2 + j] for j <= m (the layout of the rail FMU's C_sub lists)."""
+    Cp = np.asarray(Cp, dtype=float)
+    G = np.zeros((K, K, Cp.shape[0]))
+    tri = np.tril_indices(K)
+    G[tri] = Cp.T
+    return G
+
+
 class TrackUnderTrain:
     """Rail displacement under n wheels and at a fixed observation point, stepped in time.
 
@@ -340,6 +350,35 @@ class TrackUnderTrain:
                 u_free[m] += Y.real.sum(axis=1)
         u_free += np.einsum("mjis,is->mi", Kmj, F_last[c._slot_src])
         return u_free, G
+
+    def interface_after(self, F_seq, packed: bool = False):
+        """For a master that runs the vehicle one communication step of K internal steps ahead:
+        given every wheel's forces F_seq (N, shape (K, n)) over the coming K steps, (u_end, u_free,
+        G): the displacement after those steps (m, (n,)) and the substep model
+        (:meth:`interface_substeps`) of the K steps after them, the other wheels' forces there held
+        at F_seq[K − 1], without taking the steps. Requires 2 K <= the exact part (at least 8).
+        ``packed``: F_seq given wheel by wheel (n, K), and u_free (n, K) and G packed by rows
+        (n, K (K + 1) / 2: [i, m (m + 1) / 2 + j], j <= m), the rail FMU's list layouts."""
+        c = self.conv
+        F_w = np.ascontiguousarray(F_seq if packed else np.asarray(F_seq, dtype=float).T, dtype=float)
+        K = F_w.shape[1]
+        if not 1 <= 2 * K <= c.fine:
+            raise v.ParameterError(f"coupling.substeps = {K!r} is invalid here: 2 K must be in [2, {c.fine}] "
+                                   f"(the exact part of the rail's kernels)")
+        if c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
+            u_end, u_free, Cp = np.empty(self.n), np.empty((self.n, K)), np.empty((self.n, K * (K + 1) // 2))
+            jit.interface_after(F_w, c._slot_src, c._rows, c.k, c._Kfine, c._self_slot, c.buffer, c.head, c.Y,
+                                c.Y_out, c._z, c._tail, u_end, u_free, Cp)
+            return (u_end, u_free, Cp) if packed else (u_end, u_free.T.copy(), unpack_rows(Cp, K))
+        state = c.get_state()                      # numpy: take the steps and go back
+        for F in F_w.T:
+            u_end = c.step(np.ascontiguousarray(F))
+        u_free, G = self.interface_substeps(K, F_w[:, -1])
+        c.set_state(state)
+        if packed:
+            tri = np.tril_indices(K)
+            return u_end.copy(), u_free.T.copy(), G[tri].T.copy()
+        return u_end.copy(), u_free, G
 
     @property
     def obs(self) -> np.ndarray:

@@ -238,7 +238,7 @@ class TrainModel:
         times = np.asarray(times, float)
         if self.roughness is None:
             return np.zeros((len(times), self.n_wheels))
-        pos = np.array([self.wheel_positions(t) for t in times])
+        pos = (self.s_front + self.speed * times)[:, None] - self.model.wheel_offsets_m[None, :]
         return np.asarray(self.roughness(pos.ravel()), float).reshape(pos.shape)
 
     def _wheels(self, name, a) -> np.ndarray:
@@ -339,40 +339,48 @@ class TrainModel:
         raise RuntimeError(f"interface coupling did not converge in {max_iter} iterations: "
                            f"max residual {np.abs(g1).max():.3g} m")
 
-    def step_substeps(self, h: float, u_rail, u_free_seq, G) -> np.ndarray:
-        """Advance by h in K = len(u_free_seq) equal substeps against the rail's substep interface
-        model (the rail FMU's u_free_sub, C_sub): after substep m the rail is at
+    def step_substeps(self, h: float, u_rail, u_free_w, Cp) -> np.ndarray:
+        """Advance by h in K equal substeps against the rail's substep interface model (the rail
+        FMU's u_free_sub, C_sub, wheel by wheel as its lists hold them): after substep m the rail
+        is at
 
-            u_m = u_free_seq[m] + Σ_{j ≤ m} G[m, j] F_mean_j       (per wheel; m, m/N)
+            u_m = u_free_w[i, m] + Σ_{j ≤ m} G[m, j] F_mean_j,   G[m, j] = Cp[i, m (m + 1) / 2 + j]
 
-        with F_mean_j the wheel's mean contact force over substep j. Substep m is then a step of
-        :meth:`step_interface` with u_free = u_free_seq[m] + Σ_{j < m} G[m, j] F_mean_j and
-        C = G[m, m]. Returns the mean forces per substep (N, shape (K, n)); ``F_mean`` is their
-        mean over h and ``contact_lost`` whether a wheel lost contact in any substep."""
-        u_free_seq, G = np.ascontiguousarray(u_free_seq, dtype=float), np.ascontiguousarray(G, dtype=float)
-        K = len(u_free_seq)
+        (per wheel i; m, m/N) with F_mean_j the wheel's mean contact force over substep j.
+        Substep m is then a step of :meth:`step_interface` with u_free = u_free_w[:, m] +
+        Σ_{j < m} G[m, j] F_mean_j and C = G[m, m]; all K run in one call of the compiled kernel
+        while every wheel stays in contact. Returns the mean forces per substep (N, shape (n, K));
+        ``F_mean`` is their mean over h and ``contact_lost`` whether a wheel lost contact in any
+        substep."""
+        u_free_w, Cp = np.ascontiguousarray(u_free_w, dtype=float), np.ascontiguousarray(Cp, dtype=float)
+        K = u_free_w.shape[1]
+        if Cp.shape != (self.n_wheels, K * (K + 1) // 2) or u_free_w.shape[0] != self.n_wheels:
+            raise ParameterError(f"the substep interface model has shapes {u_free_w.shape}, {Cp.shape}: must be "
+                                 f"({self.n_wheels}, K) and ({self.n_wheels}, K (K + 1) / 2)")
         tau = h / K
         u = self._wheels("u_rail", u_rail)
-        F_sub = np.empty((K, self.n_wheels))
+        F_sub = np.empty((self.n_wheels, K))
         lost = np.zeros(self.n_wheels, bool)
         start = 0
-        if tau <= self.h_max * (1.0 + 1e-9) and math.isfinite(u_free_seq.sum() + G.sum()):
+        if tau <= self.h_max * (1.0 + 1e-9) and math.isfinite(u_free_w.sum() + Cp.sum()):
             r = self.roughness_seq(self.t + tau * np.arange(K + 1))
-            start = self.integrator.substeps_with_rail(tau, r, u, u_free_seq, G, F_sub)   # compiled: all at once
+            start = self.integrator.substeps_with_rail(tau, r, u, u_free_w, Cp, F_sub)   # compiled: all at once
             if start:
                 self.t += start * tau
                 self._r_memo = ((self.t, r[start].copy()),)
-                if start < K:
-                    m = start - 1
-                    u = u_free_seq[m] + np.einsum("ji,ji->i", G[m, :m + 1], F_sub[:m + 1])
+        rows = [m * (m + 1) // 2 for m in range(K)]
+        if start and start < K:            # the rail's position after the substeps done
+            m = start - 1
+            u = u_free_w[:, m] + np.einsum("ij,ij->i", Cp[:, rows[m]:rows[m] + m + 1], F_sub[:, :m + 1])
         for m in range(start, K):
-            uf = u_free_seq[m] + np.einsum("ji,ji->i", G[m, :m], F_sub[:m]) if m else u_free_seq[m]
-            C = G[m, m]
+            G_m = Cp[:, rows[m]:rows[m] + m + 1]             # G[m, 0..m] per wheel
+            uf = u_free_w[:, m] + np.einsum("ij,ij->i", G_m[:, :m], F_sub[:, :m])
+            C = G_m[:, m].copy()
             self.step_interface(tau, u, uf, C)
-            F_sub[m] = self.F_mean
+            F_sub[:, m] = self.F_mean
             lost |= self.contact_lost
             u = uf + C * self.F_mean
-        self.F_mean = F_sub.mean(axis=0)
+        self.F_mean = F_sub.mean(axis=1)
         self.contact_lost = lost
         return F_sub
 

@@ -485,11 +485,11 @@ class ContactIntegrator:
             return True
         return self._substep_with_rail_numpy(tau, e0, r1, u_free, C)
 
-    def substeps_with_rail(self, tau, r, u0, u_free_seq, G, F_sub) -> int:
+    def substeps_with_rail(self, tau, r, u0, uf_w, Cp, F_sub) -> int:
         """K substeps of :meth:`substep_with_rail` against the rail's substep interface model
-        (see TrainModel.step_substeps) in one call of the compiled kernel: r (K + 1, nw) the
-        roughness at the substep ends, u0 the rail displacement at the start, F_sub (K, nw) filled
-        with the substeps' mean forces. Returns the substeps done (0 without the kernel or with a
+        (see TrainModel.step_substeps; uf_w (nw, K) and Cp (nw, K (K + 1) / 2) wheel by wheel) in
+        one call of the compiled kernel: r (K + 1, nw) the roughness at the substep ends, u0 the
+        rail displacement at the start, F_sub (nw, K) filled with the substeps' mean forces. Returns the substeps done (0 without the kernel or with a
         wheel out of contact; fewer than K if a substep could not take this path: the caller goes
         on from there with the state after those done)."""
         jit = _jit.kernels("_jit_vehicle") if self.use_jit else None
@@ -500,7 +500,7 @@ class ContactIntegrator:
             self._prepare_rail_rows(big, c, D)
         _, big_w, c_w, Be, Bt, dBe, dBt, Mk = self._rail_rows
         x1, F1, iters = np.empty(2 * self.n), np.empty(self.nw), np.zeros(1, np.int64)
-        done = jit.substeps_with_rail(tau, self.x, self.F, r, u0, u_free_seq, G, self.wheel_dofs, self._iG,
+        done = jit.substeps_with_rail(tau, self.x, self.F, r, u0, uf_w, Cp, self.wheel_dofs, self._iG,
                                       self._c15, self.k0, big, c, Gg1, D, dD, big_w, c_w, Be, Bt, dBe, dBt, Mk,
                                       self.newton_tol_m ** 2, self._work, x1, F1, F_sub, iters)
         if done:
