@@ -359,6 +359,10 @@ class RemoteSlave:
             self._proc.join(5.0)
             if self._proc.is_alive():
                 self._proc.kill()
+            code = self._proc.exitcode
+            if code not in (0, None):      # after its last reply: the results are complete, but say so
+                self.log.append(f"[master] the worker process of FMU '{self.name}' ended with exit code {code} "
+                                f"after the run")
             self._proc = None
 
 
