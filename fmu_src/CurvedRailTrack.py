@@ -174,7 +174,7 @@ class CurvedRailTrack(ModelSlave):
         # the model after the coming step, given the F_sub set for it (direct feedthrough)
         self._u_next, self._u_free_sub_next = [0.0] * n, [0.0] * (n * K)
         self._C_sub_next = [0.0] * (n * K * (K + 1) // 2)
-        self._next_of = None
+        self._next_of, self._C_next_done = None, False
         self.STATE = self.STATE + ("_u_next", "_u_free_sub_next", "_C_sub_next")
         for i in range(n):
             self.register_variable(Real(f"u_next[{i + 1}]", causality=C.output, variability=V.continuous,
@@ -197,7 +197,7 @@ class CurvedRailTrack(ModelSlave):
                         f"C_sub_next[{i + 1},{k + 1},{j + 1}]", causality=C.output, variability=V.continuous,
                         initial=I.exact, description=f"As C_sub[{i + 1},{k + 1},{j + 1}], for the step after the coming one "
                                                      f"(independent of the inputs)",
-                        getter=self._get_before(self._interface_next, self._C_sub_next, r)))
+                        getter=self._get_before(self._interface_C_next, self._C_sub_next, r)))
                     r += 1
         for q, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
             for k in range(K):
@@ -216,11 +216,18 @@ class CurvedRailTrack(ModelSlave):
         if self.model is None or (self._next_of is not None and self._next_of == self._F_sub):
             return
         K = self.K_sub
-        u_end, u_free, Cp = self.model.interface_after(np.array(self._F_sub).reshape(self.n, K), packed=True)
+        u_end, u_free, _ = self.model.interface_after(np.array(self._F_sub).reshape(self.n, K), packed=True)
         self._u_next[:] = u_end.tolist()
         self._u_free_sub_next[:] = u_free.ravel().tolist()
-        self._C_sub_next[:] = Cp.ravel().tolist()
         self._next_of = list(self._F_sub)
+
+    def _interface_C_next(self):
+        """C_sub_next (it depends on the wheels' positions only: computed on the first read after
+        a step)."""
+        if self.model is None or self._C_next_done:
+            return
+        self._C_sub_next[:] = self.model.own_kernels_after(self.K_sub).ravel().tolist()
+        self._C_next_done = True
 
     def _interface_sub(self):
         """u_free_sub, C_sub of the coming step (computed on the first read after a step)."""
@@ -257,6 +264,7 @@ class CurvedRailTrack(ModelSlave):
         if self.K_sub:
             self._sub_of = F_last
             self._next_of = None
+            self._C_next_done = False
 
     def _interface(self):
         """u_free and C of the coming step, from the state and forces of the last step (computed on
@@ -296,6 +304,7 @@ class CurvedRailTrack(ModelSlave):
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
         self._interface_of = self._ahead_of = self._sub_of = self._next_of = None
+        self._C_next_done = False
 
     # -- FMI -------------------------------------------------------------------------------------
     def exit_initialization_mode(self):

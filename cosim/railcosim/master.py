@@ -109,7 +109,7 @@ class SubstepRecorder(Recorder):
         self._sub_cols = np.array(cols, dtype=np.intp)
         flat = [(s.name, n) for s, _, names in self._plan for n in names]
         self._hold = np.array([x in self.hold for x in flat], dtype=bool)
-        self._last, self._count = None, 0
+        self._steps, self._count, self._prev = [], 0, None
 
     def reads(self):
         return super().reads() + list(getattr(self, "_sub_plan", []))
@@ -131,29 +131,46 @@ class SubstepRecorder(Recorder):
 
     def record(self, t: float, values: dict | None = None):
         """Add the rows up to t (one at the start, then one per internal step of the last step),
-        from ``values`` (:meth:`read`, :meth:`merge`) or read now."""
+        from ``values`` (:meth:`read`, :meth:`merge`) or read now. The step's values are kept as
+        they come; the rows are made in :meth:`result`."""
         values = values or self.read()
         plain = np.concatenate(values["plain"]) if values["plain"] else np.zeros(0)
-        if self._last is None:                 # the start: one row
-            self._last, self._t_last = plain, t
+        if not self.times and not self._steps:             # the start: one row
             self.times.append(t)
             self.rows.append(plain)
             return
+        sub = np.concatenate(values["sub"]) if values["sub"] else np.zeros(0)
+        self._steps.append((t, plain, sub))
+
+    def _rows_of_steps(self):
+        """The rows of the steps recorded so far, by internal step (every ``every``-th)."""
+        if not self._steps:
+            return
         K = self.substeps
-        sub = np.concatenate(values["sub"]).reshape(-1, K) if values["sub"] else np.zeros((0, K))
-        k = np.arange(1, K + 1)
-        keep = (self._count + k) % self.every == 0
-        self._count += K
-        if keep.any():
-            k = k[keep]
-            frac = (k / K)[:, None]
-            block = np.where(self._hold, plain, self._last + frac * (plain - self._last))   # (rows, columns)
-            block[:, self._sub_cols] = sub[:, k - 1].T
-            times = self._t_last + k * ((t - self._t_last) / K)
-            times[k == K] = t
-            self.times.extend(times.tolist())
-            self.rows.extend(block)
-        self._last, self._t_last = plain, t
+        T = np.array([x[0] for x in self._steps])
+        P = np.array([x[1] for x in self._steps])                          # (steps, columns)
+        SUB = np.array([x[2] for x in self._steps]).reshape(len(T), -1, K)  # (steps, sub columns, K)
+        t_prev, p_prev = self._prev or (self.times[0], self.rows[0])        # the step before: the start
+        T0 = np.r_[t_prev, T[:-1]]
+        P0 = np.vstack([p_prev, P[:-1]])
+        frac = np.arange(1, K + 1) / K                                      # (K,)
+        block = P0[:, None, :] + frac[None, :, None] * (P - P0)[:, None, :]   # (steps, K, columns)
+        block = np.where(self._hold, P[:, None, :], block)
+        block[:, :, self._sub_cols] = SUB.transpose(0, 2, 1)
+        times = T0[:, None] + frac[None, :] * (T - T0)[:, None]
+        times[:, -1] = T
+        idx = self._count + np.arange(1, len(T) * K + 1)
+        keep = idx % self.every == 0
+        self._count += len(T) * K
+        self.times.extend(times.ravel()[keep].tolist())
+        self.rows.extend(block.reshape(-1, block.shape[-1])[keep])
+        self._prev = T[-1], P[-1]
+        self._steps = []
+
+    def result(self) -> dict[str, np.ndarray]:
+        if getattr(self, "_steps", None):
+            self._rows_of_steps()
+        return super().result()
 
 
 @dataclass

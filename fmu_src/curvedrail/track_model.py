@@ -380,6 +380,22 @@ class TrackUnderTrain:
             return u_end.copy(), u_free.T.copy(), G[tri].T.copy()
         return u_end.copy(), u_free, G
 
+    def own_kernels_after(self, K: int) -> np.ndarray:
+        """The C_sub part of :meth:`interface_after`, which does not depend on the forces: the
+        wheels' own kernels over the K steps after the coming K, packed by rows (m/N, shape
+        (n, K (K + 1) / 2): [i, m (m + 1) / 2 + j] = G[m, j] for the wheel i, j <= m)."""
+        c = self.conv
+        try:
+            js, lags, K0 = self._own_after_index
+        except AttributeError:
+            K0 = None
+        if K0 != K:
+            pairs = [(m, j) for m in range(K) for j in range(m + 1)]
+            js, lags = np.array([j for _, j in pairs]), np.array([m - j for m, j in pairs])
+            self._own_after_index = js, lags, K
+        own_rows = c._rows[(c.k + K + np.arange(K)) % c.table.M][:, np.arange(self.n), c._self_slot]   # (K, n)
+        return c._Kfine[own_rows[js], lags[:, None]].T
+
     @property
     def obs(self) -> np.ndarray:
         """(u, v, a) at the observation point (m, m/s, m/s², positive down)."""
