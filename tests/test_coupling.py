@@ -85,7 +85,7 @@ def test_default_coupling_matches_monolithic(tmp_path):
     res = run_simulation(case, tmp_path / "run", progress=False)
     assert res.report.error is None
     assert res.summary["algorithm"] == "pipelined" and res.summary["interface_model"]
-    assert res.summary["substeps"] == 5 and res.summary["step_s"] == pytest.approx(5e-4)
+    assert res.summary["substeps"] == 8 and res.summary["step_s"] == pytest.approx(8e-4)
     n = int(round(0.2 / 1e-4))
     F0, out, F_static = _monolithic(case, n)
     cols = res.columns
@@ -101,7 +101,7 @@ def test_default_coupling_matches_monolithic(tmp_path):
     assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
-@pytest.mark.parametrize("K", [2, 5])
+@pytest.mark.parametrize("K", [2, 5, 8])
 def test_substep_coupling_matches_monolithic(tmp_path, K):
     # Gauss-Seidel with a communication step of K = 5 internal steps of the rail (5e-4 s), coupled
     # through the substep interface model (exact for each wheel's own force history over the
@@ -257,7 +257,7 @@ def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, mon
     # FMUs, same arithmetic: results.csv must be identical, bit for bit.
     from railcosim.fmi import Slave
 
-    case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.03)
+    case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.032)   # whole steps of 8e-4 s
     case["simulation"]["algorithm"] = "gauss-seidel"      # the sequential master's grouped reads
     run_simulation(case, tmp_path / "grouped", progress=False)
     monkeypatch.setattr(Slave, "group_reads", lambda self, ref_lists: None)
@@ -265,7 +265,7 @@ def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, mon
     run_simulation(case, tmp_path / "single", progress=False)
     a = (tmp_path / "grouped" / "results.csv").read_text()
     b = (tmp_path / "single" / "results.csv").read_text()
-    assert len(a.splitlines()) == int(round(0.03 / 1e-4)) + 2
+    assert len(a.splitlines()) == int(round(0.032 / 1e-4)) + 2
     assert a == b
 
 
