@@ -226,8 +226,10 @@ class PipelinedSubstepMaster(PipelinedMaster):
     def _refs(self):
         r, v, q = self.slaves["rail"], self.slaves["vehicle"], self.roles
         self._F_veh, self._F_rail = v.refs(q["F_veh"]), r.refs(q["F_rail"])
-        self._veh_in_refs, self._early, self._first = v.refs(q["veh_in"]), r.refs(q["early"]), r.refs(q["first"])
+        veh_in, self._early, self._first = v.refs(q["veh_in"]), r.refs(q["early"]), r.refs(q["first"])
         self._C_next = r.refs(q["C_next"])
+        nu = len(veh_in) - len(self._C_next)
+        self._veh_u, self._veh_C = veh_in[:nu], veh_in[nu:]     # u_rail, u_rail_free_sub | C_rail_sub
 
     def _group_reads(self, recorder):
         """One read per FMU and step: the vehicle's [F_sub | recorded], the rail's recorded
@@ -253,11 +255,12 @@ class PipelinedSubstepMaster(PipelinedMaster):
         first = rail.get_real(self._first)          # u, u_free_sub, C_sub for the first step
         nu = len(first) - len(self._C_next)
         u_model = first[:nu]                        # u at the start, u_free_sub of the step
-        C = {0: first[nu:], 1: rail.get_real(self._C_next)}     # C_sub by step
+        C = {1: rail.get_real(self._C_next)}        # C_sub by step
+        veh.set_real(self._veh_C, first[nu:])
         veh_rec = None
         for n in range(n_steps):
             t = t0 + n * h
-            veh.set_real(self._veh_in_refs, np.concatenate((u_model, C.pop(n))))
+            veh.set_real(self._veh_u, u_model)
             ts = _time.perf_counter()
             try:
                 veh.do_step(t, h)
@@ -269,17 +272,22 @@ class PipelinedSubstepMaster(PipelinedMaster):
                 raise
             self.step_wall["vehicle"] += _time.perf_counter() - ts
             F = veh.get_real(self._F_veh)
+            rail_rec = None
             if n > 0 and remote:           # the rail's step n - 1 (it ran during the vehicle's step n)
                 rail.step_wait()
                 self._done, self.t = n, t
-                recorder.record(t, recorder.merge(veh_rec, recorder.read("rail")))
+                rail_rec = recorder.read("rail")
                 C[n + 1] = rail.get_real(self._C_next)
-            veh_rec = recorder.read("vehicle")
+            veh_rec_prev, veh_rec = veh_rec, recorder.read("vehicle")
             if remote:
                 rail.step_async(t, h, self._F_rail, F, early_refs=self._early)
+                veh.set_real(self._veh_C, C.pop(n + 1))     # while the rail evaluates the model
+                if rail_rec is not None:
+                    recorder.record(t, recorder.merge(veh_rec_prev, rail_rec))
                 u_model = rail.early_wait()
             else:                          # the same sequence in this process
                 rail.set_real(self._F_rail, F)
+                veh.set_real(self._veh_C, C.pop(n + 1))
                 u_model = rail.get_real(self._early)
                 ts = _time.perf_counter()
                 rail.do_step(t, h)
