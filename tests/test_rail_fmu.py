@@ -752,6 +752,29 @@ def test_model_after_the_coming_step_is_exact(params, tmp_path, jit):
         assert np.abs(u2 - (u_free[:, i] + G[:, :, i] @ F2[:, i])).max() < 1e-12 * np.abs(u2).max()
 
 
+def test_fused_step_sequence_equals_single_steps(params, tmp_path):
+    # TrackUnderTrain.step_sequence runs K internal steps of the convolution and the observer in
+    # one call of a compiled kernel (_jit_rail.step_sequence). Reference: the same steps one at a
+    # time (the same kernels called from Python, fused=False), for 60 calls of K = 7 (the exact
+    # part and the observer's buffer wrap around). The same arithmetic in the same order:
+    # displacements, observer outputs and the engines' states bit for bit.
+    pytest.importorskip("numba")
+    a = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    b = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    F = _forces(420, 9)
+    a.initialize(F[0])
+    b.initialize(F[0])
+    for blk in F.reshape(60, 7, N_WHEELS):
+        ua, ub = a.step_sequence(blk), b.step_sequence(blk, fused=False)
+        assert np.array_equal(ua, ub) and np.array_equal(a.obs_seq, b.obs_seq)
+        assert np.array_equal(a.v, b.v) and np.array_equal(a.obs, b.obs)
+    sa, sb = a.get_state(), b.get_state()
+    for part in ("conv", "obs"):
+        for key, x in sa[part].items():
+            assert np.array_equal(np.asarray(x), np.asarray(sb[part][key])), (part, key)
+    assert np.ptp(a.obs_seq[:, 2]) > 0
+
+
 def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):
     # The engine's steps (exact part and exponential tail, the observer, the interface
     # models) run numba kernels (curvedrail._jit_rail) when numba is installed. Reference: the

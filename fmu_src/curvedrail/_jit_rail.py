@@ -210,6 +210,41 @@ def interface_after(F_w, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y_out, 
             u_free[i, m] = tmp[K + m]
 
 
+@njit(cache=True, nogil=True)
+def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_out, z, tail,
+                  x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, u_seq, obs_u, heads):
+    """TrackUnderTrain.step_sequence with K = F_w.shape[1] steps of the convolution
+    (exp_tail_step) and the observer (observer_step) in one call: wheel i's force F_w[i, j] over
+    step j; the convolution's steps k .. k + K − 1 (rows_all: table rows by step mod M; Y_out by
+    step mod mem), the observer's steps obs_k .. (the wheels lo .. hi − 1 of its sorted table
+    coordinates x0 − c inside [2, xmax]: bisection as Observer.step). Writes u after each step
+    into u_seq (K, n) and the observer's displacement after each into obs_u (K); returns the
+    heads of the exact part and of the observer's buffer in heads (2)."""
+    n, K = F_w.shape
+    M = rows_all.shape[0]
+    mem = Y_out.shape[0]
+    omem = Kobs.shape[1]
+    F = np.empty(n)
+    for j in range(K):
+        for i in range(n):
+            F[i] = F_w[i, j]
+        kk = k + j
+        h = exp_tail_step(F, slot_src, rows_all[kk % M], hot, fine, zero_row, buf, h, Y, Y_out[kk % mem], z, tail,
+                          u_seq[j])
+        c = dxdk * (obs_k + j + 0.5)
+        lo = np.searchsorted(x0, 2.0 + c, side="left")
+        hi = np.searchsorted(x0, xmax + c, side="right")
+        obs_u[j] = observer_step(x0, order, F, c, lo, hi, Kobs, obs_buf, obs_h) if hi > lo else obs_buf[obs_h]
+        obs_h += 1
+        if obs_h == omem:               # shift the future back to column 0
+            for m in range(omem):
+                obs_buf[m] = obs_buf[omem + m]
+                obs_buf[omem + m] = 0.0
+            obs_h = 0
+    heads[0] = h
+    heads[1] = obs_h
+
+
 def warm_up():
     """Compile (or load from numba's cache) the kernels for the argument types the engine uses."""
     n, S, f, P = 2, 2, 3, 2
@@ -234,5 +269,10 @@ def warm_up():
                     np.zeros((3, f)), np.zeros(n, dtype=np.int64), np.zeros((n, 2 * f)), 0,
                     np.zeros((n, P), dtype=np.complex128), np.zeros((4, n, P), dtype=np.complex128),
                     np.zeros(P, dtype=np.complex128), True, np.zeros(n), np.zeros((n, 1)), np.zeros((n, 1)))
+    step_sequence(np.ones((n, 2)), np.zeros((n, S), dtype=np.int64), np.zeros((3, n, S), dtype=np.int64), 0, hot, f, 2,
+                  np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
+                  np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True,
+                  np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), 0.5, 0, 7.0, np.zeros((10, 4)), np.zeros(8),
+                  0, np.zeros((2, n)), np.zeros(2), np.zeros(2, dtype=np.int64))
     observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
                   np.zeros((10, 4)), np.zeros(8), 0)

@@ -291,12 +291,16 @@ class TrackUnderTrain:
         u += (others * F_last[c._slot_src]).sum(axis=1)
         return u, C_lag1, C2
 
-    def step_sequence(self, F_seq) -> np.ndarray:
+    def step_sequence(self, F_seq, fused: bool = True) -> np.ndarray:
         """Advance by len(F_seq) internal steps, the forces F_seq[k] (N, shape (K, n)) held over
         step k; returns u at the end of every step (m, (K, n)) and obs_seq (u, v, a at the
-        observation point after every step, (K, 3)) in ``self.obs_seq``."""
+        observation point after every step, (K, 3)) in ``self.obs_seq``. ``fused``: the steps in
+        one call of the compiled kernel when it applies (no roll outputs), else one at a time."""
         F_seq = np.asarray(F_seq, dtype=float)
         conv, observer, roll = self.conv, self.observer, self.roll_conv
+        if (fused and roll is None and conv.use_jit and observer.use_jit and math.isfinite(F_seq.sum())
+                and (jit := _jit.kernels("_jit_rail")) is not None):
+            return self._step_sequence_jit(jit, F_seq)
         u_seq, obs_seq = np.empty((len(F_seq), self.n)), np.empty((len(F_seq), 3))
         for k, F in enumerate(F_seq):
             F = self.check_forces(F)
@@ -310,6 +314,29 @@ class TrackUnderTrain:
         self.v = (self.u - u_old) / self.dt
         self.time += len(F_seq) * self.dt
         self.obs_seq = obs_seq
+        return u_seq
+
+    def _step_sequence_jit(self, jit, F_seq) -> np.ndarray:
+        """:meth:`step_sequence` in one call of the compiled kernel (_jit_rail.step_sequence: the
+        same steps of the convolution and the observer as one at a time)."""
+        c, o = self.conv, self.observer
+        K = len(F_seq)
+        u_seq, obs_u, heads = np.empty((K, self.n)), np.empty(K), np.zeros(2, np.int64)
+        u_prev = c.u
+        jit.step_sequence(np.ascontiguousarray(F_seq.T), c._slot_src, c._rows, c.k, c._hot, c.fine, len(c._hot) - 1,
+                          c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, o._x0_arr, o._order, o._dxdk, o.k,
+                          float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads)
+        c.head, c.k = int(heads[0]), c.k + K
+        o.head, o.k = int(heads[1]), o.k + K
+        c.u = self.u = u_seq[-1].copy()
+        # the observer's (u, v, a) after each step from its displacement history (Observer.values)
+        hist = np.r_[o.hist[2], o.hist[1], o.hist[0], obs_u]
+        o.hist = (float(hist[-1]), float(hist[-2]), float(hist[-3]))
+        dt = self.dt
+        u0, u1, u2 = hist[3:], hist[2:-1], hist[1:-2]
+        self.obs_seq = np.column_stack((u0, (u0 - u1) / dt, (u0 - 2.0 * u1 + u2) / dt ** 2))
+        self.v = (self.u - (u_seq[-2] if K > 1 else u_prev)) / self.dt
+        self.time += K * self.dt
         return u_seq
 
     def interface_substeps(self, steps: int, F_last) -> tuple[np.ndarray, np.ndarray]:
