@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -164,5 +165,16 @@ def main(argv=None) -> int:
     return code
 
 
+def console() -> None:  # pragma: no cover - the console script
+    """``curvedrail``: :func:`main`, then leave without the interpreter's finalisation. Results,
+    logs and plots are written and closed by then; tearing down a process that hosted pythonfmu
+    FMUs has aborted now and then at exit (glibc: "corrupted double-linked list"; see README,
+    "Known issues"), which would turn a finished run into exit code 134."""
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()
