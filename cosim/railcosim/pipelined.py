@@ -123,9 +123,9 @@ class PipelinedMaster(Master):
         return RunReport(self.t, self._done, _time.perf_counter() - wall0, dict(self.step_wall), self._done,
                          init_wall_s=self._t_init, **err)
 
-    def _loop(self, t_end, recorder, wall0, bar):
+    def _start(self, t_end, recorder, wall0):
+        """Initialise the FMUs and the recorder's reads; (rail, vehicle, remote, h, n_steps)."""
         rail, veh = self.slaves["rail"], self.slaves["vehicle"]
-        remote = hasattr(rail, "step_async")
         h = self.h
         n_steps = int(round((t_end - self.t) / h))
         self.initialize(self.t, t_end)
@@ -135,6 +135,10 @@ class PipelinedMaster(Master):
         self._refs()
         recorder.attach(self.slaves)
         self._group_reads(recorder)
+        return rail, veh, hasattr(rail, "step_async"), h, n_steps
+
+    def _loop(self, t_end, recorder, wall0, bar):
+        rail, veh, remote, h, n_steps = self._start(t_end, recorder, wall0)
         t0 = t_rail = self.t
         n_w = len(self._F_rail)
         rail_vals = rail.get_real(self._rail_read)
@@ -239,17 +243,7 @@ class PipelinedSubstepMaster(PipelinedMaster):
         r.group_reads([self._C_next] + [refs for s, refs in recorder.reads() if s is r])
 
     def _loop(self, t_end, recorder, wall0, bar):
-        rail, veh = self.slaves["rail"], self.slaves["vehicle"]
-        remote = hasattr(rail, "step_async")
-        h = self.h
-        n_steps = int(round((t_end - self.t) / h))
-        self.initialize(self.t, t_end)
-        self._t_init = _time.perf_counter() - wall0
-        for s in self.slaves.values():
-            s.io_wall_init_s = s.io_wall_s
-        self._refs()
-        recorder.attach(self.slaves)
-        self._group_reads(recorder)
+        rail, veh, remote, h, n_steps = self._start(t_end, recorder, wall0)
         t0 = self.t
         recorder.record(t0)
         first = rail.get_real(self._first)          # u, u_free_sub, C_sub for the first step

@@ -126,6 +126,26 @@ def interface_two_steps(F_last, slot_src, rows_a, rows_b, K01, self_slot, buf, h
 
 
 @njit(cache=True, nogil=True)
+def free_response(i, L, k, buf, h, Y, Y_out, z, tail, out):
+    """Receiver i's displacement after each of the next L steps due to the forces already
+    applied (exact part columns h .. h + L − 1, the exponential state advanced without new
+    force) into out[:L]; k: the steps done."""
+    P = z.shape[0]
+    mem = Y_out.shape[0]
+    Yi = np.empty(P, dtype=np.complex128)
+    for p in range(P):
+        Yi[p] = Y[i, p]
+    for m in range(L):
+        ui = buf[i, h + m]
+        if tail:
+            yo = (k + m) % mem
+            for p in range(P):
+                Yi[p] = Yi[p] * z[p] + Y_out[yo, i, p]
+                ui += Yi[p].real
+        out[m] = ui
+
+
+@njit(cache=True, nogil=True)
 def interface_substeps(F_last, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y_out, z, tail, u_free, G):
     """TrackUnderTrain.interface_substeps for L = len(u_free) steps: the free displacement after
     each (exact part columns h .. h + L - 1, the exponential state advanced without new force)
@@ -134,20 +154,11 @@ def interface_substeps(F_last, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y
     mod M; k: the steps done."""
     L, n = u_free.shape
     M, _, S = rows.shape
-    P = z.shape[0]
-    mem = Y_out.shape[0]
-    Yi = np.empty(P, dtype=np.complex128)
+    col = np.empty(L)
     for i in range(n):
-        for p in range(P):
-            Yi[p] = Y[i, p]
+        free_response(i, L, k, buf, h, Y, Y_out, z, tail, col)
         for m in range(L):
-            ui = buf[i, h + m]
-            if tail:
-                yo = (k + m) % mem
-                for p in range(P):
-                    Yi[p] = Yi[p] * z[p] + Y_out[yo, i, p]
-                    ui += Yi[p].real
-            u_free[m, i] = ui
+            u_free[m, i] = col[m]
         for j in range(L):
             q = (k + j) % M
             for s in range(S):
@@ -171,21 +182,9 @@ def interface_after(F_w, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y_out, 
     n, K = F_w.shape
     L = 2 * K
     M, _, S = rows.shape
-    P = z.shape[0]
-    mem = Y_out.shape[0]
-    Yi = np.empty(P, dtype=np.complex128)
     tmp = np.empty(L)
     for i in range(n):
-        for p in range(P):
-            Yi[p] = Y[i, p]
-        for m in range(L):
-            ui = buf[i, h + m]
-            if tail:
-                yo = (k + m) % mem
-                for p in range(P):
-                    Yi[p] = Yi[p] * z[p] + Y_out[yo, i, p]
-                    ui += Yi[p].real
-            tmp[m] = ui
+        free_response(i, L, k, buf, h, Y, Y_out, z, tail, tmp)
         for j in range(K):                       # the coming step: every wheel's given forces
             q = (k + j) % M
             for s in range(S):
