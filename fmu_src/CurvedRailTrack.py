@@ -26,7 +26,7 @@ from pythonfmu.enums import Fmi2Initial
 
 import curvedrail.periodic
 from curvedrail._validate import ParameterError
-from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, metro_defaults
+from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, metro_defaults, pack_rows
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrack.json"
@@ -126,7 +126,6 @@ class CurvedRailTrack(ModelSlave):
         config; none if 0), active with the parameter coupling.substeps = K. Lists are wheel-major:
         F_sub[i,k] at (i-1) K + k-1; C_sub[i,k,j] (j <= k) row by row."""
         self.K_sub = K
-        self._tri_flat = [k * K + j for k in range(K) for j in range(k + 1)]
         self.p.setdefault("coupling.substeps", 0)
         self._substeps = 0
         if K <= 0:
@@ -206,13 +205,9 @@ class CurvedRailTrack(ModelSlave):
                                                                          f"after internal step {k + 1} of the last step",
                                             getter=self._get(self._obs_sub, q * K + k)))
 
-    def _pack(self, G) -> list:
-        """G[k, j, i] (k >= j) in the order of the C_sub lists: wheel by wheel, row by row."""
-        return G.reshape(self.K_sub ** 2, self.n)[self._tri_flat].T.ravel().tolist()
-
     def _interface_next(self):
-        """u_next, u_free_sub_next, C_sub_next for the F_sub now set (recomputed when they change or
-        after a step)."""
+        """u_next, u_free_sub_next for the F_sub now set (recomputed when they change or after a
+        step)."""
         if self.model is None or (self._next_of is not None and self._next_of == self._F_sub):
             return
         K = self.K_sub
@@ -236,7 +231,7 @@ class CurvedRailTrack(ModelSlave):
         K = self.K_sub
         u_free, G = self.model.interface_substeps(K, self._sub_of)
         self._u_free_sub[:] = u_free.T.ravel().tolist()
-        self._C_sub[:] = self._pack(G)
+        self._C_sub[:] = pack_rows(G).ravel().tolist()
         self._sub_of = None
 
     def _register_parameter(self, name, description, integer):

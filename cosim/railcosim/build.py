@@ -166,17 +166,14 @@ def postprocess_model_description(fmu: Path, units: dict[str, str], no_feedthrou
 # ----------------------------------------------------------------------------------------------
 # The rail FMU
 # ----------------------------------------------------------------------------------------------
-def substep_units(prefix_units: dict[str, str], n_wheels: int, K: int) -> dict[str, str]:
-    """Units of the substep variables: name[i,k] for each (name, unit) of ``prefix_units`` whose
-    name ends in '_sub' (a '3' suffix: name[i,k,j], j <= k)."""
+def substep_units(per_substep: dict[str, str], per_pair: dict[str, str], n_wheels: int, K: int) -> dict[str, str]:
+    """Units of the substep variables: name[i,k] for ``per_substep`` (name -> unit), name[i,k,j]
+    (j <= k) for ``per_pair``."""
     out = {}
-    for name, unit in prefix_units.items():
-        for i in range(1, n_wheels + 1):
-            for k in range(1, K + 1):
-                if name.endswith("3"):
-                    out.update({f"{name[:-1]}[{i},{k},{j}]": unit for j in range(1, k + 1)})
-                else:
-                    out[f"{name}[{i},{k}]"] = unit
+    for i in range(1, n_wheels + 1):
+        for k in range(1, K + 1):
+            out.update({f"{name}[{i},{k}]": unit for name, unit in per_substep.items()})
+            out.update({f"{name}[{i},{k},{j}]": unit for name, unit in per_pair.items() for j in range(1, k + 1)})
     return out
 
 
@@ -189,8 +186,8 @@ def rail_units(n_wheels: int, substeps: int = 0) -> dict[str, str]:
                       f"phi[{i}]": "rad",
                       f"u_free[{i}]": "m", f"C[{i}]": "m/N"})
     units.update({"obs.u": "m", "obs.v": "m/s", "obs.a": "m/s2"})
-    units.update(substep_units({"F_sub": "N", "u_sub": "m", "u_free_sub": "m", "C_sub3": "m/N", "u_free_sub_next": "m",
-                                "C_sub_next3": "m/N"}, n_wheels, substeps))
+    units.update(substep_units({"F_sub": "N", "u_sub": "m", "u_free_sub": "m", "u_free_sub_next": "m"},
+                               {"C_sub": "m/N", "C_sub_next": "m/N"}, n_wheels, substeps))
     if substeps:
         units.update({f"u_next[{i}]": "m" for i in range(1, n_wheels + 1)})
     for k in range(1, substeps + 1):
@@ -310,7 +307,7 @@ def vehicle_units(n_cars: int, substeps: int = 0) -> dict[str, str]:
         units.update({f"car[{k}].a_carbody": "m/s2", f"car[{k}].a_pitch": "rad/s2"})
         for j in (1, 2):
             units.update({f"car[{k}].bogie[{j}].a": "m/s2", f"car[{k}].bogie[{j}].a_pitch": "rad/s2"})
-    units.update(substep_units({"u_rail_free_sub": "m", "C_rail_sub3": "m/N", "F_sub": "N"}, 4 * n_cars, substeps))
+    units.update(substep_units({"u_rail_free_sub": "m", "F_sub": "N"}, {"C_rail_sub": "m/N"}, 4 * n_cars, substeps))
     return units
 
 

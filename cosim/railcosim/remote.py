@@ -39,9 +39,8 @@ class _Channel:
     """One end of the pipe: messages are bytes, either a step (b"S" + float64 values) or a pickle.
     ``recv`` polls for up to _SPIN_S before it blocks."""
 
-    def __init__(self, conn, spin_s: float | None = None):
+    def __init__(self, conn):
         self.conn = conn
-        self.spin_s = _SPIN_S if spin_s is None else spin_s
         if hasattr(select, "poll"):
             p = select.poll()
             p.register(conn.fileno(), select.POLLIN)
@@ -59,7 +58,7 @@ class _Channel:
         """A pickled message (unpickled), or the float64 array of a step message."""
         poll = self._poll
         if not poll(0):
-            t_end = _time.perf_counter() + self.spin_s
+            t_end = _time.perf_counter() + _SPIN_S
             while not poll(0):
                 if _time.perf_counter() > t_end:
                     poll()                  # block
@@ -81,7 +80,7 @@ def _error(exc) -> tuple:
 
 def _serve(conn, name: str, path: str, unzip_dir: str | None):
     """Worker process: load the FMU and execute the master's messages until 'quit'."""
-    conn = _Channel(conn, float(os.environ.get("CURVEDRAIL_WORKER_SPIN_S", _SPIN_S)))
+    conn = _Channel(conn)
     try:
         s = Slave.load(name, Path(path), unzip_dir)
     except BaseException as exc:  # noqa: BLE001 - reported to the master

@@ -9,6 +9,7 @@ the rail down, displacements positive down.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -126,13 +127,23 @@ def wheel_positions_from(p: dict, n: int) -> np.ndarray:
     return s
 
 
+@functools.lru_cache(maxsize=8)
+def _tril(K: int):
+    """np.tril_indices(K), made once per K (it costs some 25 µs)."""
+    return np.tril_indices(K)
+
+
+def pack_rows(G) -> np.ndarray:
+    """G[m, j, i] (K, K, n; j <= m) packed wheel by wheel by rows: Cp[i, m (m + 1) / 2 + j], shape
+    (n, K (K + 1) / 2) (the layout of the rail FMU's C_sub lists)."""
+    return G[_tril(G.shape[0])].T.copy()
+
+
 def unpack_rows(Cp, K: int) -> np.ndarray:
-    """G[m, j, i] (K, K, n), zero above the diagonal, from its rows packed wheel by wheel:
-    Cp[i, m (m + 1) / 2 + j] for j <= m (the layout of the rail FMU's C_sub lists)."""
+    """The inverse of :func:`pack_rows`: G[m, j, i] (K, K, n), zero above the diagonal."""
     Cp = np.asarray(Cp, dtype=float)
     G = np.zeros((K, K, Cp.shape[0]))
-    tri = np.tril_indices(K)
-    G[tri] = Cp.T
+    G[_tril(K)] = Cp.T
     return G
 
 
@@ -403,8 +414,7 @@ class TrackUnderTrain:
         u_free, G = self.interface_substeps(K, F_w[:, -1])
         c.set_state(state)
         if packed:
-            tri = np.tril_indices(K)
-            return u_end.copy(), u_free.T.copy(), G[tri].T.copy()
+            return u_end.copy(), u_free.T.copy(), pack_rows(G)
         return u_end.copy(), u_free, G
 
     def own_kernels_after(self, K: int) -> np.ndarray:
@@ -412,16 +422,9 @@ class TrackUnderTrain:
         wheels' own kernels over the K steps after the coming K, packed by rows (m/N, shape
         (n, K (K + 1) / 2): [i, m (m + 1) / 2 + j] = G[m, j] for the wheel i, j <= m)."""
         c = self.conv
-        try:
-            js, lags, K0 = self._own_after_index
-        except AttributeError:
-            K0 = None
-        if K0 != K:
-            pairs = [(m, j) for m in range(K) for j in range(m + 1)]
-            js, lags = np.array([j for _, j in pairs]), np.array([m - j for m, j in pairs])
-            self._own_after_index = js, lags, K
+        ms, js = _tril(K)
         own_rows = c._rows[(c.k + K + np.arange(K)) % c.table.M][:, np.arange(self.n), c._self_slot]   # (K, n)
-        return c._Kfine[own_rows[js], lags[:, None]].T
+        return c._Kfine[own_rows[js], (ms - js)[:, None]].T
 
     @property
     def obs(self) -> np.ndarray:
