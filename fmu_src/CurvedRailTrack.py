@@ -119,6 +119,7 @@ class CurvedRailTrack(ModelSlave):
                                         description=f"Rail vertical {what} at the observation point obs.s, positive down",
                                         getter=self._get(self._obs, k)))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
+        self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
 
     # -- variable plumbing ---------------------------------------------------------------------
     def _register_substep_variables(self, K):
@@ -204,6 +205,50 @@ class CurvedRailTrack(ModelSlave):
                                             initial=I.exact, description=f"Rail vertical {what} at the observation point "
                                                                          f"after internal step {k + 1} of the last step",
                                             getter=self._get(self._obs_sub, q * K + k)))
+
+    def _register_own_table(self, M):
+        """The wheels' own kernels as one table (calculated parameters, set at the end of
+        initialisation; TrackUnderTrain.own_kernel_table): own.M, own.dt, own.phase0[i],
+        own.C[p,l] for p = 1..M (M from the build config: the rail's internal steps per bay),
+        l = 1..K. A vehicle that reads them once builds C_sub of every step itself, so C_sub need
+        not cross the FMU boundary every step. own.M = 0 if they do not apply (logged)."""
+        self._own_M, self._own_dt, self.M_own = 0, 0.0, M
+        if M <= 0:
+            return
+        n, K, C, V, I = self.n, self.K_sub, Fmi2Causality, Fmi2Variability, Fmi2Initial
+        self._own_phase0, self._own_C = [0] * n, [0.0] * (M * K)
+
+        def calc(cls, name, desc, getter):
+            self.register_variable(cls(name, causality=C.calculatedParameter, variability=V.fixed,
+                                       initial=I.calculated, description=desc, getter=getter))
+        calc(Integer, "own.M", f"Rows of the own-kernel table own.C (the rail's internal steps per bay; {M} as built), "
+             f"0 if the table does not apply (another lattice or unequal contact offsets)", lambda: self._own_M)
+        calc(Real, "own.dt", "Internal time step of the own-kernel table (s)", lambda: self._own_dt)
+        for i in range(n):
+            calc(Integer, f"own.phase0[{i + 1}]", f"Row (0-based lattice position in the bay) of wheel {i + 1} in the "
+                 f"own-kernel table at the start; at internal step k it is (own.phase0 + k) mod own.M",
+                 self._get(self._own_phase0, i))
+        for p in range(M):
+            for lag in range(K):
+                calc(Real, f"own.C[{p + 1},{lag + 1}]", f"Own kernel: displacement under a wheel {lag} internal steps "
+                     f"after the end of an internal step started at lattice position {p}, per unit force over it; "
+                     f"C_sub[i,k,j] = own.C[(own.phase0[i] + k0 + j - 1) mod own.M + 1, k - j + 1]",
+                     self._get(self._own_C, p * K + lag))
+
+    def _fill_own_table(self):
+        if not self.M_own:
+            return
+        table, M = self.model.own_kernel_table(self.K_sub), self.model.table.M
+        if table is None or M != self.M_own:
+            why = (f"the rail's lattice has {M} steps per bay, the FMU was built for {self.M_own}" if table is not None
+                   else "the wheels' own kernels differ (contact offsets)")
+            self.log_info(f"own-kernel table not available (own.M = 0): {why}; use C_sub")
+            self._own_M = 0
+            return
+        phase0, T = table
+        self._own_M, self._own_dt = M, float(self.model.dt)
+        self._own_phase0[:] = phase0.tolist()
+        self._own_C[:] = T.ravel().tolist()
 
     def _interface_next(self):
         """u_next, u_free_sub_next for the F_sub now set (recomputed when they change or after a
@@ -316,6 +361,7 @@ class CurvedRailTrack(ModelSlave):
             self.log_error(f"invalid parameter: {msg}")
             raise ParameterError(msg)
         self._substeps = K
+        self._fill_own_table()
         self._publish()
         info = self.model.table.info
         fit = self.model.conv.fit

@@ -32,6 +32,7 @@ from pythonfmu.enums import Fmi2Initial
 
 from curvedrail import _jit
 from curvedrail._validate import ParameterError
+from curvedrail.track_model import own_compliances
 from curvedrail.train_model import TRAIN_PARAMETERS, TrainModel, metro_defaults
 from curvedrail_fmi import ModelSlave
 
@@ -54,6 +55,7 @@ class MetroTrain(ModelSlave):
         self.p = metro_defaults()
         self.p.update(cfg.get("parameters", {}))
         self.model = None
+        self._t_start, self._own_table = 0.0, None
         n, nc = self.n, self.n_cars
         self._u = [0.0] * n
         self._v = [0.0] * n
@@ -107,6 +109,7 @@ class MetroTrain(ModelSlave):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=desc, getter=self._get(lst, i)))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
+        self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
 
     def _register_substep_variables(self, K):
         """The substep interface for a communication step of K internal steps of the rail (K from
@@ -157,6 +160,53 @@ class MetroTrain(ModelSlave):
                                                         f"of the last step (coupling.substeps > 0)",
                                             getter=self._get(self._F_sub, i * K + k)))
 
+    def _register_own_table(self, M):
+        """Parameters rail_own.M, rail_own.dt, rail_own.phase0[i], rail_own.C[p,l] (p <= M from the
+        build config, l <= K): the rail FMU's own-kernel table (its calculated parameters own.*,
+        copied once by the master). With rail_own.M > 0 the vehicle builds the substep model's
+        compliances C_rail_sub of every step from it (curvedrail.track_model.own_compliances) and
+        its C_rail_sub inputs are not used; with 0 (the default) they are."""
+        self.M_own, self._own = M, {"M": 0, "dt": 0.0}
+        if M <= 0:
+            return
+        n, K, V = self.n, self.K_sub, Fmi2Variability
+        self._own_phase0, self._own_C = [0] * n, [0.0] * (M * K)
+        own = self._own
+
+        def param(cls, name, desc, getter, setter):
+            self.register_variable(cls(name, causality=Fmi2Causality.parameter, variability=V.fixed,
+                                       initial=Fmi2Initial.exact, description=desc, getter=getter, setter=setter))
+        param(Integer, "rail_own.M", f"Rows of the rail's own-kernel table rail_own.C (the rail FMU's own.M, at most "
+              f"{M}); 0: use the inputs C_rail_sub", lambda: own["M"], lambda x: own.__setitem__("M", int(x)))
+        param(Real, "rail_own.dt", "Internal time step of the rail's own-kernel table (the rail FMU's own.dt)",
+              lambda: own["dt"], lambda x: own.__setitem__("dt", float(x)))
+        for i in range(n):
+            param(Integer, f"rail_own.phase0[{i + 1}]", f"Row of wheel {i + 1} in the own-kernel table at the start "
+                  f"(the rail FMU's own.phase0[{i + 1}])", self._get(self._own_phase0, i), self._set(self._own_phase0, i))
+        for q in range(M):
+            for lag in range(K):
+                param(Real, f"rail_own.C[{q + 1},{lag + 1}]", f"The rail FMU's own.C[{q + 1},{lag + 1}]",
+                      self._get(self._own_C, q * K + lag), self._set(self._own_C, q * K + lag))
+
+    def _check_own_table(self):
+        """The own-kernel table as arrays (None if rail_own.M = 0); bad values raise ParameterError."""
+        M = self._own["M"]
+        if not self.M_own or M == 0:
+            return None
+        if M != self.M_own:
+            raise ParameterError(f"rail_own.M = {M!r} is invalid: must be 0 or {self.M_own} (the FMU's build)")
+        dt = self._own["dt"]
+        if not dt > 0.0:
+            raise ParameterError(f"rail_own.dt = {dt!r} is invalid: must be > 0 (s) with rail_own.M > 0")
+        phase0 = np.array(self._own_phase0, dtype=np.int64)
+        if phase0.min() < 0 or phase0.max() >= M:
+            i = int(np.flatnonzero((phase0 < 0) | (phase0 >= M))[0])
+            raise ParameterError(f"rail_own.phase0[{i + 1}] = {int(phase0[i])} is invalid: must be in [0, {M - 1}]")
+        T = np.array(self._own_C).reshape(M, self.K_sub)
+        if not T[:, 0].min() > 0.0:
+            raise ParameterError("rail_own.C[p,1] must be > 0 (the rail's own-kernel table copied) with rail_own.M > 0")
+        return phase0, T, dt
+
     # -- variable plumbing ---------------------------------------------------------------------
     def _register_parameter(self, spec):
         conv = {"int": int, "str": str, "real": float}[spec.kind]
@@ -181,6 +231,9 @@ class MetroTrain(ModelSlave):
         self._acc[:] = m.car_accelerations().ravel().tolist()
 
     # -- FMI -------------------------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._t_start = float(start_time)
+
     def exit_initialization_mode(self):
         try:
             self.model = TrainModel(self.p, self.n_cars, self.resources)
@@ -189,6 +242,7 @@ class MetroTrain(ModelSlave):
             if K not in (0, self.K_sub):
                 raise ParameterError(f"coupling.substeps = {K!r} is invalid: must be 0 or {self.K_sub} (the FMU's build)")
             self._substeps = K
+            self._own_table = self._check_own_table() if K else None
         except ParameterError as exc:
             self.log_error(f"invalid parameter: {exc}")
             raise
@@ -208,7 +262,15 @@ class MetroTrain(ModelSlave):
         try:
             if self._substeps:       # the rail's substep interface model: implicit contact in every substep
                 K = self._substeps
-                Cp = np.array(self._C_sub).reshape(self.n, -1)
+                if self._own_table is not None:      # C_rail_sub from the rail's own-kernel table
+                    phase0, T, dt = self._own_table
+                    k0 = round((current_time - self._t_start) / dt)
+                    if abs(step_size - K * dt) > 1e-9 * step_size:
+                        raise ParameterError(f"step_size = {step_size!r} is invalid: with coupling.substeps = {K} "
+                                             f"it must be {K} steps of rail_own.dt ({K * dt!r} s)")
+                    Cp = own_compliances(T, phase0, k0)
+                else:
+                    Cp = np.array(self._C_sub).reshape(self.n, -1)
                 if not Cp[:, self._diag].min() > 0.0:
                     raise ParameterError("C_rail_sub[i,k,k] must be > 0 (the rail's substep interface model "
                                          "connected) with coupling.substeps > 0")

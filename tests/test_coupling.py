@@ -160,6 +160,7 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
     pipe = run_simulation(case, tmp_path / "pipe", progress=False, algorithm="pipelined", fmu_dir=fmus, substeps=K)
     gs = run_simulation(case, tmp_path / "gs", progress=False, algorithm="gauss-seidel", fmu_dir=fmus, substeps=K)
     assert pipe.report.error is None and pipe.summary["algorithm"] == "pipelined"
+    assert pipe.summary["own_kernel_table"] == (K > 0)   # C_sub built by the vehicle; GS sends it
     F_pipe = np.array([pipe.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
     F_gs = np.array([gs.columns[f"F_contact_{i}_N"] for i in range(1, 5)]).T
     assert F_pipe.shape == F_gs.shape == (int(round(0.2 / 1e-4)) + 1, 4)
@@ -178,6 +179,41 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
     assert (tmp_path / "local" / "results.csv").read_text() == (tmp_path / "pipe" / "results.csv").read_text()
     split = pipe.summary["wall_split_s"]
     assert split["rail.doStep (worker process, in parallel)"] > 0
+
+
+def test_own_kernel_table_gives_the_compliances_sent_every_step(tmp_path, monkeypatch):
+    # The pipelined master copies the rail's own-kernel table (own.*) to the vehicle once, and
+    # the vehicle builds C_sub of every step from it (track_model.own_compliances). Reference:
+    # the same run with C_sub_next read from the rail and sent to the vehicle every step (what
+    # the master does when either FMU lacks the table): the lookup gives the same numbers, so
+    # results.csv is identical, and the rail's own.* are as the engine's table says.
+    from railcosim import simulate
+
+    case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.05)
+    case["simulation"]["substeps"] = 8
+    fmus = tmp_path / "fmus"
+    own = run_simulation(case, tmp_path / "own", progress=False, algorithm="pipelined", fmu_dir=fmus)
+    monkeypatch.setattr(simulate, "own_table_links", lambda *a: None)
+    sent = run_simulation(case, tmp_path / "sent", progress=False, algorithm="pipelined", fmu_dir=fmus)
+    assert own.summary["own_kernel_table"] and not sent.summary["own_kernel_table"]
+    assert own.report.error is None and sent.report.error is None
+    assert (tmp_path / "own" / "results.csv").read_text() == (tmp_path / "sent" / "results.csv").read_text()
+    # a table that does not fit the vehicle's build is an initialisation error that names it
+    from railcosim.fmi import FMUError, Slave
+
+    cases_bad = (({"rail_own.M": 7}, "rail_own.M = 7 is invalid: must be 0 or"),
+                 ({"rail_own.M": 450, "rail_own.dt": 1e-4, "rail_own.phase0[2]": 450},
+                  "rail_own.phase0[2] = 450 is invalid: must be in [0, 449]"))
+    for k, (bad, text) in enumerate(cases_bad):
+        # (a folder of its own each: the library of the one before stays loaded)
+        veh = Slave.load("vehicle", fmus / "MetroTrain.fmu", str(tmp_path / f"unz{k}")).instantiate()
+        veh.call("fmi2SetupExperiment", veh.fmu.setupExperiment, None, 0.0, None)
+        veh.call("fmi2EnterInitializationMode", veh.fmu.enterInitializationMode)
+        veh.set(["coupling.substeps", *bad], [8, *bad.values()])
+        with pytest.raises(FMUError):
+            veh.call("fmi2ExitInitializationMode", veh.fmu.exitInitializationMode)
+        assert text in "\n".join(veh.log)
+        veh.terminate()
 
 
 def test_pipelined_default_without_interface_model_runs_gauss_seidel(tmp_path):

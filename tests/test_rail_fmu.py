@@ -752,6 +752,41 @@ def test_model_after_the_coming_step_is_exact(params, tmp_path, jit):
         assert np.abs(u2 - (u_free[:, i] + G[:, :, i] @ F2[:, i])).max() < 1e-12 * np.abs(u2).max()
 
 
+def test_own_kernel_table_gives_the_stepped_own_response(params, tmp_path):
+    # own_kernel_table(K): the own kernels of every wheel as one table T[p, lag] and each
+    # wheel's lattice position phase0 at step 0, so that G[m, j] of the steps k0 .. k0 + K - 1
+    # is T[(phase0 + k0 + j) mod M, m - j] (own_compliances). Reference: the engine stepped,
+    # the response of wheel i to an extra 1 kN over one internal step j (the rail is linear: the
+    # difference of two stepped runs from one saved state), at k0 before, at and after the
+    # table's wrap-around (M steps per bay). Tolerance 1e-9 of the kernel: round-off of the
+    # difference of displacements ~1e-3 m for a 1e-5 m effect. Unequal contact offsets: None.
+    from curvedrail.track_model import own_compliances
+
+    core = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
+    K, M = 4, core.table.M
+    phase0, T = core.own_kernel_table(K)
+    assert T.shape == (M, K) and phase0.shape == (N_WHEELS,) and np.all(T[:, 0] > 0)
+    F = np.full(N_WHEELS, F_STATIC)
+    core.initialize(F)
+    for k0 in (3, M - 2, M + 5):
+        while core.conv.k < k0:
+            core.step(DT, F)
+        Cp = own_compliances(T, phase0, k0)
+        state = core.get_state()
+        base = core.step_sequence(np.tile(F, (K, 1)))
+        core.set_state(state)
+        for i in range(N_WHEELS):
+            for j in range(K):
+                F_seq = np.tile(F, (K, 1))
+                F_seq[j, i] += 1e3
+                col = (core.step_sequence(F_seq)[:, i] - base[:, i]) / 1e3
+                core.set_state(state)
+                for m in range(j, K):
+                    assert abs(col[m] - Cp[i, m * (m + 1) // 2 + j]) < 1e-9 * T[:, 0].max(), (k0, i, m, j)
+    p = dict(params, **{"wheel.e[1]": 0.01})
+    assert TrackUnderTrain(p, N_WHEELS, cache_dirs=[tmp_path]).own_kernel_table(K) is None
+
+
 def test_fused_step_sequence_equals_single_steps(params, tmp_path):
     # TrackUnderTrain.step_sequence runs K internal steps of the convolution and the observer in
     # one call of a compiled kernel (_jit_rail.step_sequence). Reference: the same steps one at a

@@ -195,6 +195,20 @@ def rail_units(n_wheels: int, substeps: int = 0) -> dict[str, str]:
     return units
 
 
+def own_table_rows(spacing: float, speed: float, dt: float) -> int:
+    """Rows of the own-kernel table (own.C, rail_own.C): the rail's internal steps per bay."""
+    from curvedrail.greens import lattice
+
+    return lattice(float(spacing), float(speed), float(dt))[0]
+
+
+def own_table_units(prefix: str, n_wheels: int, M: int, K: int) -> dict[str, str]:
+    """Units of the own-kernel table variables <prefix>.dt, <prefix>.C[p,l]."""
+    units = {f"{prefix}.dt": "s"} if M and K else {}
+    units.update({f"{prefix}.C[{p},{lag}]": "m/N" for p in range(1, M + 1) for lag in range(1, K + 1)})
+    return units
+
+
 def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces=None,
                    ship_greens: bool = True, stop_time: float = 1.0, roll_outputs: bool | None = None,
                    substeps: int = 0) -> Path:
@@ -211,8 +225,9 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
     static = [float(x) for x in (static_forces if static_forces is not None else np.zeros(n_wheels))]
     if roll_outputs is None:   # the twist outputs come with eccentric contact
         roll_outputs = any(parameters.get(f"wheel.e[{i}]", 0.0) != 0.0 for i in range(1, n_wheels + 1))
+    M = own_table_rows(parameters["track.spacing"], parameters["speed"], parameters["solver.dt"]) if substeps else 0
     config = {"n_wheels": int(n_wheels), "parameters": parameters, "static_forces": static,
-              "roll_outputs": bool(roll_outputs), "substeps": int(substeps)}
+              "roll_outputs": bool(roll_outputs), "substeps": int(substeps), "own_table_rows": M}
     extra = {}
     with tempfile.TemporaryDirectory(prefix="greens_") as tmp:
         if ship_greens:
@@ -225,7 +240,9 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
                     shutil.copy2(src, Path(tmp) / src.name)
             extra["greens"] = Path(tmp)
         dt = parameters["solver.dt"]
-        return build_fmu("CurvedRailTrack", config, out_dir, rail_units(n_wheels, substeps), True, extra,
+        units = rail_units(n_wheels, substeps)
+        units.update(own_table_units("own", n_wheels, M, substeps))
+        return build_fmu("CurvedRailTrack", config, out_dir, units, True, extra,
                          {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt * max(1, substeps)})
 
 
@@ -320,11 +337,19 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
         extra[src.name] = src
         p["roughness.file"] = src.name
     K = substeps_of(case)
-    dt = float(case.get("simulation", {}).get("dt_s", 1e-4)) * max(1, K)
+    dt_rail = float(case.get("simulation", {}).get("dt_s", 1e-4))
+    dt = dt_rail * max(1, K)
+    if K:
+        from . import cases
+        M = own_table_rows(cases.track_from(case).spacing, p["speed"], dt_rail)
+    else:
+        M = 0
     # The vehicle's outputs (forces, accelerations) depend on its rail inputs only through the
     # step, not directly at one instant: no direct feedthrough.
-    return build_fmu("MetroTrain", {"n_cars": n_cars, "parameters": p, "substeps": K}, out_dir,
-                     vehicle_units(n_cars, K), True, extra, {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt})
+    units = vehicle_units(n_cars, K)
+    units.update(own_table_units("rail_own", 4 * n_cars, M, K))
+    return build_fmu("MetroTrain", {"n_cars": n_cars, "parameters": p, "substeps": K, "own_table_rows": M}, out_dir,
+                     units, True, extra, {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt})
 
 
 def substeps_of(case: dict) -> int:

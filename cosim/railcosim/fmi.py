@@ -143,6 +143,18 @@ class Slave:
         if bools:
             self.call("fmi2SetBoolean", self.fmu.setBoolean, list(self.refs(bools)), [bool(vals[n]) for n in bools])
 
+    def get(self, names) -> list:
+        """Values of variables by name (Real as float, Integer as int), e.g. calculated parameters."""
+        names = list(names)
+        out = {}
+        real = [n for n in names if self.types[n] == "Real"]
+        if real:
+            out.update(zip(real, self.call("fmi2GetReal", self.fmu.getReal, list(self.refs(real)))))
+        ints = [n for n in names if self.types[n] in ("Integer", "Enumeration")]
+        if ints:
+            out.update(zip(ints, self.call("fmi2GetInteger", self.fmu.getInteger, list(self.refs(ints)))))
+        return [out[n] for n in names]
+
     def _buffers(self, refs):
         """ctypes value references and a value buffer for this list of references, made once: the
         master exchanges the same lists every step (fmpy's getReal/setReal rebuild both per call)."""

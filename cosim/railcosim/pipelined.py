@@ -221,11 +221,15 @@ class PipelinedSubstepMaster(PipelinedMaster):
     ``roles``: "F_veh", "F_rail" (the forces, vehicle outputs and rail inputs, wheel-major),
     "veh_in" (the vehicle's u_rail, u_rail_free_sub, C_rail_sub), "early" (u_next,
     u_free_sub_next), "C_next" (C_sub_next) and "first" (u, u_free_sub, C_sub: the model of the
-    first step)."""
+    first step); optional "own" (``railcosim.simulate.own_table_links``): the rail's own-kernel
+    table, copied to the vehicle once in initialisation when the rail offers it (own.M > 0).
+    The vehicle then builds C_sub of every step itself and C_sub_next is neither read nor sent
+    (864 values per step each way in the metro demo); else they are."""
 
     def __init__(self, slaves, connections, roles: dict, substeps: int, step: float = 5e-4, parameters=None):
         super().__init__(slaves, connections, roles, step=step, parameters=parameters)
         self.substeps = int(substeps)
+        self.own_table = False                 # set in initialisation (_feed)
 
     def _refs(self):
         r, v, q = self.slaves["rail"], self.slaves["vehicle"], self.roles
@@ -235,12 +239,26 @@ class PipelinedSubstepMaster(PipelinedMaster):
         nu = len(veh_in) - len(self._C_next)
         self._veh_u, self._veh_C = veh_in[:nu], veh_in[nu:]     # u_rail, u_rail_free_sub | C_rail_sub
 
+    def _feed(self, name: str):
+        """Before the vehicle leaves initialisation: copy the rail's own-kernel table (the rail has
+        left it: its calculated parameters are set), if it offers one."""
+        super()._feed(name)
+        own = self.roles.get("own")
+        if name == "vehicle" and own:
+            rail, veh = self.slaves["rail"], self.slaves["vehicle"]
+            M = int(rail.get([own["M"][0]])[0])
+            if M > 0:
+                src, dst = own["table"]
+                veh.set(dst, rail.get(src))
+                veh.set([own["M"][1]], [M])
+                self.own_table = True
+
     def _group_reads(self, recorder):
         """One read per FMU and step: the vehicle's [F_sub | recorded], the rail's recorded
         outputs (its late reply); the rail's early outputs are read on their own."""
         v, r = self.slaves["vehicle"], self.slaves["rail"]
         v.group_reads([self._F_veh] + [refs for s, refs in recorder.reads() if s is v])
-        r.group_reads([self._C_next] + [refs for s, refs in recorder.reads() if s is r])
+        r.group_reads(([] if self.own_table else [self._C_next]) + [refs for s, refs in recorder.reads() if s is r])
 
     def _loop(self, t_end, recorder, wall0, bar):
         rail, veh, remote, h, n_steps = self._start(t_end, recorder, wall0)
@@ -249,8 +267,10 @@ class PipelinedSubstepMaster(PipelinedMaster):
         first = rail.get_real(self._first)          # u, u_free_sub, C_sub for the first step
         nu = len(first) - len(self._C_next)
         u_model = first[:nu]                        # u at the start, u_free_sub of the step
-        C = {1: rail.get_real(self._C_next)}        # C_sub by step
-        veh.set_real(self._veh_C, first[nu:])
+        own = self.own_table                        # the vehicle makes C_sub itself: none sent
+        C = {} if own else {1: rail.get_real(self._C_next)}        # C_sub by step
+        if not own:
+            veh.set_real(self._veh_C, first[nu:])
         veh_rec = None
         for n in range(n_steps):
             t = t0 + n * h
@@ -271,24 +291,28 @@ class PipelinedSubstepMaster(PipelinedMaster):
                 rail.step_wait()
                 self._done, self.t = n, t
                 rail_rec = recorder.read("rail")
-                C[n + 1] = rail.get_real(self._C_next)
+                if not own:
+                    C[n + 1] = rail.get_real(self._C_next)
             veh_rec_prev, veh_rec = veh_rec, recorder.read("vehicle")
             if remote:
                 rail.step_async(t, h, self._F_rail, F, early_refs=self._early)
-                veh.set_real(self._veh_C, C.pop(n + 1))     # while the rail evaluates the model
+                if not own:
+                    veh.set_real(self._veh_C, C.pop(n + 1))     # while the rail evaluates the model
                 if rail_rec is not None:
                     recorder.record(t, recorder.merge(veh_rec_prev, rail_rec))
                 u_model = rail.early_wait()
             else:                          # the same sequence in this process
                 rail.set_real(self._F_rail, F)
-                veh.set_real(self._veh_C, C.pop(n + 1))
+                if not own:
+                    veh.set_real(self._veh_C, C.pop(n + 1))
                 u_model = rail.get_real(self._early)
                 ts = _time.perf_counter()
                 rail.do_step(t, h)
                 self.step_wall["rail"] += _time.perf_counter() - ts
                 self._done, self.t = n + 1, t + h
                 recorder.record(t + h, recorder.merge(veh_rec, recorder.read("rail")))
-                C[n + 2] = rail.get_real(self._C_next)
+                if not own:
+                    C[n + 2] = rail.get_real(self._C_next)
             if bar is not None and n % 100 == 99:
                 bar.update(100)
         if n_steps > 0 and remote:         # drain: the rail's last step

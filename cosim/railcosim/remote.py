@@ -264,6 +264,9 @@ class RemoteSlave:
         self._cache = None
         self._method("set", list(names), [float(x) for x in np.atleast_1d(values)])
 
+    def get(self, names) -> list:
+        return self._method("get", list(names))
+
     def group_reads(self, ref_lists):
         """As Slave.group_reads; the union is also what step_async's reply carries."""
         ref_lists = [np.asarray(r, dtype=np.uint32) for r in ref_lists]

@@ -247,6 +247,19 @@ def _substeps_conflict(K: int, explicit: bool, got: str):
     return 0, f"{why}; got {got}: ran with one internal step per communication step"
 
 
+def own_table_links(rail, vehicle, n: int, K: int) -> dict | None:
+    """The rail FMU's own-kernel table (calculated parameters own.*) and the vehicle parameters
+    rail_own.* it is copied to, as {"M": (src, dst), "table": (src names, dst names)}; None if
+    either FMU lacks them or their sizes differ (the master then sends C_sub every step)."""
+    M = sum(1 for x in rail.vrs if x.startswith("own.C[")) // max(K, 1)
+    if not M or "rail_own.M" not in vehicle.vrs or f"rail_own.C[{M},{K}]" not in vehicle.vrs \
+            or f"rail_own.C[{M + 1},1]" in vehicle.vrs:
+        return None
+    src = ["own.dt"] + [f"own.phase0[{i}]" for i in range(1, n + 1)]
+    src += [f"own.C[{p},{lag}]" for p in range(1, M + 1) for lag in range(1, K + 1)]
+    return {"M": ("own.M", "rail_own.M"), "table": (src, ["rail_" + x for x in src])}
+
+
 def _pipelined_substep_master(rail, vehicle, n, K, con, h, params):
     """The pipelined algorithm with the substep interface (railcosim.pipelined.PipelinedSubstepMaster)."""
     from .pipelined import PipelinedSubstepMaster
@@ -266,6 +279,7 @@ def _pipelined_substep_master(rail, vehicle, n, K, con, h, params):
              "early": names("u_next", "u_free_sub_next", "C_sub_next")[:n * (K + 1)],
              "C_next": names("u_next", "u_free_sub_next", "C_sub_next")[n * (K + 1):],
              "first": names("u", "u_free_sub", "C_sub")}
+    roles["own"] = own_table_links(rail, vehicle, n, K)
     return PipelinedSubstepMaster({"rail": rail, "vehicle": vehicle}, con, roles, K, step=h, parameters=params)
 
 
@@ -365,7 +379,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         summary["algorithm_note"] = note
     summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
                     "algorithm": algorithm, "step_s": h, "interface_model": use_interface, "substeps": K,
-                    "rail_step_s": dt_rail,
+                    "rail_step_s": dt_rail, "own_kernel_table": bool(getattr(master, "own_table", False)),
                     "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)})
     from .spectra import band_levels
     bands = summary.pop("_bands")

@@ -147,6 +147,15 @@ def unpack_rows(Cp, K: int) -> np.ndarray:
     return G
 
 
+def own_compliances(T, phase0, k0: int) -> np.ndarray:
+    """C_sub of the K internal steps k0 .. k0 + K − 1 from the own-kernel table
+    (:meth:`TrackUnderTrain.own_kernel_table`: T (M, K), phase0 (n,)), packed by rows as
+    :func:`pack_rows`: Cp[i, m (m + 1) / 2 + j] = T[(phase0[i] + k0 + j) mod M, m − j] (m/N)."""
+    M, K = T.shape
+    ms, js = _tril(K)
+    return T[(phase0[:, None] + (k0 + js)[None, :]) % M, (ms - js)[None, :]]
+
+
 class TrackUnderTrain:
     """Rail displacement under n wheels and at a fixed observation point, stepped in time.
 
@@ -425,6 +434,24 @@ class TrackUnderTrain:
         ms, js = _tril(K)
         own_rows = c._rows[(c.k + K + np.arange(K)) % c.table.M][:, np.arange(self.n), c._self_slot]   # (K, n)
         return c._Kfine[own_rows[js], (ms - js)[:, None]].T
+
+    def own_kernel_table(self, K: int):
+        """The wheels' own kernels as one table, for a vehicle that builds C_sub itself (the rail
+        is periodic, so a wheel's own kernel depends only on where it is in the bay):
+        (phase0, T) with T[p, l] (m/N, shape (M, K)) the displacement under a wheel l internal
+        steps after the end of one internal step it starts at lattice position p in the bay,
+        per unit force held over that step, and phase0[i] wheel i's lattice position at step 0.
+        Wheel i's G[m, j] over the internal steps k0 + j (see :meth:`interface_substeps`) is
+        T[(phase0[i] + k0 + j) mod M, m − j]. None if the wheels' own kernels are not one table
+        (different contact offsets) or K exceeds the exact part."""
+        c, M = self.conv, self.table.M
+        if not 1 <= K <= c.fine:
+            return None
+        own = c._rows[:, np.arange(self.n), c._self_slot]                 # (M, n): own row by step mod M
+        cls, phase0 = np.divmod(own[0], M)
+        if np.any(cls != cls[0]) or np.any(own != cls[0] * M + (phase0[None, :] + np.arange(M)[:, None]) % M):
+            return None
+        return phase0.astype(np.int64), c._Kfine[cls[0] * M + np.arange(M), :K].copy()
 
     @property
     def obs(self) -> np.ndarray:
