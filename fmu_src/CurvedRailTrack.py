@@ -174,7 +174,7 @@ class CurvedRailTrack(ModelSlave):
         # the model after the coming step, given the F_sub set for it (direct feedthrough)
         self._u_next, self._u_free_sub_next = [0.0] * n, [0.0] * (n * K)
         self._C_sub_next = [0.0] * (n * K * (K + 1) // 2)
-        self._next_of, self._C_next_done = None, False
+        self._next_of, self._C_next_done, self._next_used = None, False, False
         self.STATE = self.STATE + ("_u_next", "_u_free_sub_next", "_C_sub_next")
         for i in range(n):
             self.register_variable(Real(f"u_next[{i + 1}]", causality=C.output, variability=V.continuous,
@@ -256,6 +256,7 @@ class CurvedRailTrack(ModelSlave):
         if self.model is None or (self._next_of is not None and self._next_of == self._F_sub):
             return
         K = self.K_sub
+        self._next_used = True
         u_end, u_free, _ = self.model.interface_after(np.array(self._F_sub).reshape(self.n, K), packed=True)
         self._u_next[:] = u_end.tolist()
         self._u_free_sub_next[:] = u_free.ravel().tolist()
@@ -381,6 +382,8 @@ class CurvedRailTrack(ModelSlave):
                 u_seq = self.model.step_sequence(F_seq)
                 self._u_sub[:] = u_seq.T.ravel().tolist()
                 self._obs_sub[:] = self.model.obs_seq.T.ravel().tolist()
+                if self._next_used:          # a master reads u_next, u_free_sub_next: their force-free
+                    self.model.prepare_after(K)   # part now, so that reading them after setReal is quick
             else:
                 self.model.step(step_size, self._F)
             self._h = step_size

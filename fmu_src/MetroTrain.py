@@ -32,7 +32,7 @@ from pythonfmu.enums import Fmi2Initial
 
 from curvedrail import _jit
 from curvedrail._validate import ParameterError
-from curvedrail.track_model import own_compliances
+from curvedrail.track_model import own_compliance_lookup
 from curvedrail.train_model import TRAIN_PARAMETERS, TrainModel, metro_defaults
 from curvedrail_fmi import ModelSlave
 
@@ -205,7 +205,7 @@ class MetroTrain(ModelSlave):
         T = np.array(self._own_C).reshape(M, self.K_sub)
         if not T[:, 0].min() > 0.0:
             raise ParameterError("rail_own.C[p,1] must be > 0 (the rail's own-kernel table copied) with rail_own.M > 0")
-        return phase0, T, dt
+        return own_compliance_lookup(T, phase0), dt
 
     # -- variable plumbing ---------------------------------------------------------------------
     def _register_parameter(self, spec):
@@ -263,17 +263,16 @@ class MetroTrain(ModelSlave):
             if self._substeps:       # the rail's substep interface model: implicit contact in every substep
                 K = self._substeps
                 if self._own_table is not None:      # C_rail_sub from the rail's own-kernel table
-                    phase0, T, dt = self._own_table
-                    k0 = round((current_time - self._t_start) / dt)
+                    lookup, dt = self._own_table
                     if abs(step_size - K * dt) > 1e-9 * step_size:
                         raise ParameterError(f"step_size = {step_size!r} is invalid: with coupling.substeps = {K} "
                                              f"it must be {K} steps of rail_own.dt ({K * dt!r} s)")
-                    Cp = own_compliances(T, phase0, k0)
+                    Cp = lookup(round((current_time - self._t_start) / dt))
                 else:
                     Cp = np.array(self._C_sub).reshape(self.n, -1)
-                if not Cp[:, self._diag].min() > 0.0:
-                    raise ParameterError("C_rail_sub[i,k,k] must be > 0 (the rail's substep interface model "
-                                         "connected) with coupling.substeps > 0")
+                    if not Cp[:, self._diag].min() > 0.0:
+                        raise ParameterError("C_rail_sub[i,k,k] must be > 0 (the rail's substep interface model "
+                                             "connected) with coupling.substeps > 0")
                 F_sub = self.model.step_substeps(step_size, self._u, np.array(self._u_free_sub).reshape(self.n, K), Cp)
                 self._F_sub[:] = F_sub.ravel().tolist()
                 self._log_kernel(step_size / K)

@@ -739,6 +739,8 @@ def test_model_after_the_coming_step_is_exact(params, tmp_path, jit):
     u_e2, uf_w, Cp = core.interface_after(np.ascontiguousarray(F_seq.T), packed=True)   # the FMU's layout
     assert np.array_equal(u_e2, u_end) and np.array_equal(uf_w.T, u_free) and np.array_equal(unpack_rows(Cp, K), G)
     assert np.array_equal(core.own_kernels_after(K), Cp)           # the force-free part, on its own
+    core.prepare_after(K)                    # the free response evaluated beforehand: the same numbers
+    assert all(np.array_equal(a, b) for a, b in zip(core.interface_after(F_seq), (u_end, u_free, G)))
     after = core.get_state()
     assert np.array_equal(after["conv"]["buffer"], state["conv"]["buffer"]) and after["conv"]["k"] == state["conv"]["k"]
     u1 = core.step_sequence(F_seq)[-1]

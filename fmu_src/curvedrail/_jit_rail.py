@@ -173,6 +173,13 @@ def interface_substeps(F_last, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y
 
 
 @njit(cache=True, nogil=True)
+def free_after(L, k, buf, h, Y, Y_out, z, tail, out):
+    """free_response of every receiver for the next L steps into out (n, L)."""
+    for i in range(out.shape[0]):
+        free_response(i, L, k, buf, h, Y, Y_out, z, tail, out[i])
+
+
+@njit(cache=True, nogil=True)
 def interface_after(F_w, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y_out, z, tail, u_end, u_free, Cp):
     """TrackUnderTrain.interface_after for the forces F_w[i, j] (wheel i, j-th of the coming K
     steps): the displacement after them into u_end (n), and the substep model of the K steps
@@ -180,11 +187,22 @@ def interface_after(F_w, slot_src, rows, k, Kfine, self_slot, buf, h, Y, Y_out, 
     u_free[i, m] (n, K) and the own kernels packed by rows, Cp[i, m (m + 1) / 2 + j] for j <= m
     (n, K (K + 1) / 2). Requires 2 K <= the exact part."""
     n, K = F_w.shape
+    free = np.empty((n, 2 * K))
+    free_after(2 * K, k, buf, h, Y, Y_out, z, tail, free)
+    interface_after_from(F_w, free, slot_src, rows, k, Kfine, self_slot, u_end, u_free, Cp)
+
+
+@njit(cache=True, nogil=True)
+def interface_after_from(F_w, free, slot_src, rows, k, Kfine, self_slot, u_end, u_free, Cp):
+    """interface_after with the free response of the next 2 K steps given (free, (n, 2 K), from
+    free_after): only the forces' part is evaluated here."""
+    n, K = F_w.shape
     L = 2 * K
     M, _, S = rows.shape
     tmp = np.empty(L)
     for i in range(n):
-        free_response(i, L, k, buf, h, Y, Y_out, z, tail, tmp)
+        for m in range(L):
+            tmp[m] = free[i, m]
         for j in range(K):                       # the coming step: every wheel's given forces
             q = (k + j) % M
             for s in range(S):
@@ -268,6 +286,8 @@ def warm_up():
                     np.zeros((3, f)), np.zeros(n, dtype=np.int64), np.zeros((n, 2 * f)), 0,
                     np.zeros((n, P), dtype=np.complex128), np.zeros((4, n, P), dtype=np.complex128),
                     np.zeros(P, dtype=np.complex128), True, np.zeros(n), np.zeros((n, 1)), np.zeros((n, 1)))
+    free_after(2, 0, np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
+               np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True, np.zeros((n, 2)))
     step_sequence(np.ones((n, 2)), np.zeros((n, S), dtype=np.int64), np.zeros((3, n, S), dtype=np.int64), 0, hot, f, 2,
                   np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
                   np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True,

@@ -505,7 +505,8 @@ class ExpTailConvolution(Convolution):
             raise ValueError("every wheel must keep its own kernel (pair_class[i, i] >= 0)")
         q = np.mod(table.source_offset[None, :] + np.arange(M)[:, None], M)          # (M, wheels)
         rows = self._cls[None, :] * M + q[:, self._src]                                # (M, pairs)
-        self._rows = np.where(used[None], rows[:, np.maximum(pair, 0)], len(Kf))      # (M, n, S)
+        # (M, n, S), C order: the rows of one step lie together (the kernels read them per step)
+        self._rows = np.ascontiguousarray(np.where(used[None], rows[:, np.maximum(pair, 0)], len(Kf)))
         self._slot_src = np.where(used, self._src[np.maximum(pair, 0)], 0)            # (n, S)
         self._self_slot = np.argmax((self._slot_src == np.arange(self.n)[:, None]) & used, axis=1)
         self.buffer = np.zeros((self.n, 2 * f))      # exact part: columns head .. head + fine − 1

@@ -147,13 +147,25 @@ def unpack_rows(Cp, K: int) -> np.ndarray:
     return G
 
 
-def own_compliances(T, phase0, k0: int) -> np.ndarray:
-    """C_sub of the K internal steps k0 .. k0 + K − 1 from the own-kernel table
+def own_compliance_lookup(T, phase0):
+    """k0 -> C_sub of the K internal steps k0 .. k0 + K − 1 from the own-kernel table
     (:meth:`TrackUnderTrain.own_kernel_table`: T (M, K), phase0 (n,)), packed by rows as
-    :func:`pack_rows`: Cp[i, m (m + 1) / 2 + j] = T[(phase0[i] + k0 + j) mod M, m − j] (m/N)."""
+    :func:`pack_rows`: Cp[i, m (m + 1) / 2 + j] = T[(phase0[i] + k0 + j) mod M, m − j] (m/N).
+    One gather per call from the table laid out twice over (no modulo per element)."""
+    T = np.asarray(T, dtype=float)
     M, K = T.shape
     ms, js = _tril(K)
-    return T[(phase0[:, None] + (k0 + js)[None, :]) % M, (ms - js)[None, :]]
+    flat = np.concatenate([T, T, T[:K]]).ravel()                        # rows 0 .. 2M + K − 1
+    base = (np.asarray(phase0, dtype=np.int64)[:, None] + js[None, :]) * K + (ms - js)[None, :]
+
+    def lookup(k0: int) -> np.ndarray:
+        return flat.take(base + (int(k0) % M) * K)
+    return lookup
+
+
+def own_compliances(T, phase0, k0: int) -> np.ndarray:
+    """:func:`own_compliance_lookup` (T, phase0) at k0."""
+    return own_compliance_lookup(T, phase0)(k0)
 
 
 class TrackUnderTrain:
@@ -203,6 +215,7 @@ class TrackUnderTrain:
     def initialize(self, F0):
         """Start in the quasi-static state of the forces F0 (N) acting for the whole memory."""
         F0 = self.check_forces(F0)
+        self._free_after = None
         self.conv.preload(F0)
         self.observer.preload(F0)
         if self.roll_conv is not None:
@@ -350,11 +363,16 @@ class TrackUnderTrain:
         o.head, o.k = int(heads[1]), o.k + K
         c.u = self.u = u_seq[-1].copy()
         # the observer's (u, v, a) after each step from its displacement history (Observer.values)
-        hist = np.r_[o.hist[2], o.hist[1], o.hist[0], obs_u]
+        hist = np.empty(K + 3)
+        hist[:3] = o.hist[2], o.hist[1], o.hist[0]
+        hist[3:] = obs_u
         o.hist = (float(hist[-1]), float(hist[-2]), float(hist[-3]))
         dt = self.dt
         u0, u1, u2 = hist[3:], hist[2:-1], hist[1:-2]
-        self.obs_seq = np.column_stack((u0, (u0 - u1) / dt, (u0 - 2.0 * u1 + u2) / dt ** 2))
+        obs = self.obs_seq = np.empty((K, 3))
+        obs[:, 0] = u0
+        obs[:, 1] = (u0 - u1) / dt
+        obs[:, 2] = (u0 - 2.0 * u1 + u2) / dt ** 2
         self.v = (self.u - (u_seq[-2] if K > 1 else u_prev)) / self.dt
         self.time += K * self.dt
         return u_seq
@@ -414,8 +432,13 @@ class TrackUnderTrain:
                                    f"(the exact part of the rail's kernels)")
         if c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
             u_end, u_free, Cp = np.empty(self.n), np.empty((self.n, K)), np.empty((self.n, K * (K + 1) // 2))
-            jit.interface_after(F_w, c._slot_src, c._rows, c.k, c._Kfine, c._self_slot, c.buffer, c.head, c.Y,
-                                c.Y_out, c._z, c._tail, u_end, u_free, Cp)
+            pre = self._free_after
+            if pre is not None and pre[0] == c.k and pre[1].shape[1] == 2 * K:     # see prepare_after
+                jit.interface_after_from(F_w, pre[1], c._slot_src, c._rows, c.k, self._first_lags(2 * K),
+                                         c._self_slot, u_end, u_free, Cp)
+            else:
+                jit.interface_after(F_w, c._slot_src, c._rows, c.k, c._Kfine, c._self_slot, c.buffer, c.head, c.Y,
+                                    c.Y_out, c._z, c._tail, u_end, u_free, Cp)
             return (u_end, u_free, Cp) if packed else (u_end, u_free.T.copy(), unpack_rows(Cp, K))
         state = c.get_state()                      # numpy: take the steps and go back
         for F in F_w.T:
@@ -425,6 +448,27 @@ class TrackUnderTrain:
         if packed:
             return u_end.copy(), u_free.T.copy(), pack_rows(G)
         return u_end.copy(), u_free, G
+
+    def prepare_after(self, K: int):
+        """Evaluate now the part of :meth:`interface_after` (K steps) that does not depend on the
+        forces (the free response of the next 2 K steps), so that interface_after at this state
+        only adds the forces' part: for a master waiting on it (compiled kernel only; dropped
+        when the state changes)."""
+        c = self.conv
+        if c.use_jit and 1 <= 2 * K <= c.fine and (jit := _jit.kernels("_jit_rail")) is not None:
+            free = np.empty((self.n, 2 * K))
+            jit.free_after(2 * K, c.k, c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, free)
+            self._free_after = (c.k, free)
+
+    _free_after = None
+
+    def _first_lags(self, L: int) -> np.ndarray:
+        """The kernels' first L lags per table row, contiguous (made once): the kernels that read
+        only these touch a fifth of the memory of the full exact part (fewer cache misses)."""
+        got = getattr(self, "_lags_cache", None)
+        if got is None or got.shape[1] != L:
+            got = self._lags_cache = np.ascontiguousarray(self.conv._Kfine[:, :L])
+        return got
 
     def own_kernels_after(self, K: int) -> np.ndarray:
         """The C_sub part of :meth:`interface_after`, which does not depend on the forces: the
@@ -464,6 +508,7 @@ class TrackUnderTrain:
                 "roll": self.roll_conv.get_state() if self.roll_conv is not None else None}
 
     def set_state(self, s: dict):
+        self._free_after = None
         self.conv.set_state(s["conv"])
         self.observer.set_state(s["obs"])
         self.u = np.array(s["u"], dtype=float, copy=True)

@@ -380,7 +380,7 @@ class TrainModel:
             F_sub[:, m] = self.F_mean
             lost |= self.contact_lost
             u = uf + C * self.F_mean
-        self.F_mean = F_sub.mean(axis=1)
+        self.F_mean = F_sub.sum(axis=1) / K            # = mean(axis=1), without its overhead
         self.contact_lost = lost
         return F_sub
 

@@ -444,14 +444,19 @@ class ContactIntegrator:
         self.F = F
         self.contact_lost = delta <= 0.0
 
-    def _prepare_rail_rows(self, big, c, D):
-        """The wheel rows of the discretisation ``big`` that the substeps against the rail use."""
+    def _prepare_rail_rows(self, big, c, Gg1, D, dD):
+        """The wheel rows of the discretisation ``big`` that the substeps against the rail use,
+        and their block layout for the compiled kernel (``_rail_blocks``, see
+        _jit_vehicle.substep_with_rail)."""
         wd, n2, nw = self.wheel_dofs, 2 * self.n, self.nw
         big_w = np.ascontiguousarray(big[wd])
         Be = big_w[:, n2 + 3 * nw:] + np.eye(nw)          # d(delta*)/d e1 through the e1 input ...
         Bt = np.ascontiguousarray(big_w[:, n2 + 2 * nw:n2 + 3 * nw])   # ... and through tg0 (times kap)
-        self._rail_rows = (big, big_w, c[wd].copy(), Be, Bt, np.diag(Be).copy(), np.diag(Bt).copy(),
-                           np.eye(nw) + D * self.k0)   # I + D diag(k0)
+        Mk = np.eye(nw) + D * self.k0                      # I + D diag(k0)
+        self._rail_rows = (big, big_w, c[wd].copy(), Be, Bt, np.diag(Be).copy(), np.diag(Bt).copy(), Mk)
+        # the compiled kernel's arguments after k0: constants, diagonals, the block layout
+        self._kernel_args = ((c, dD) + self._rail_rows[2:3] + self._rail_rows[5:7] + (np.diag(Mk).copy(),)
+                             + _blocks(big, Gg1, wd, self.n, [Be, Bt, D, Mk]))
 
     def substep_with_rail(self, tau, e0, r1, u_free, C) -> bool:
         """One substep (tau <= h_max) against a compliant rail: the rail displacement at its end is
@@ -467,14 +472,12 @@ class ContactIntegrator:
         big, c, Gg1, D, dD = self._disc(tau)
         wd, n2, nw = self.wheel_dofs, 2 * self.n, self.nw
         if getattr(self, "_rail_rows", (None,))[0] is not big:     # wheel rows of the discretisation
-            self._prepare_rail_rows(big, c, D)
+            self._prepare_rail_rows(big, c, Gg1, D, dD)
         if self.use_jit and (jit := _jit.kernels("_jit_vehicle")) is not None:
-            _, big_w, c_w, Be, Bt, dBe, dBt, Mk = self._rail_rows
             x1, F1 = np.empty(n2), np.empty(nw)
             it = jit.substep_with_rail(tau, self.x, self.F, np.asarray(e0, float), np.asarray(r1, float),
                                        np.asarray(u_free, float), np.asarray(C, float), wd, self._iG, self._c15,
-                                       self.k0, big, c, Gg1, D, dD, big_w, c_w, Be, Bt, dBe, dBt, Mk,
-                                       self.newton_tol_m ** 2, self._work, x1, F1)
+                                       self.k0, *self._kernel_args, self.newton_tol_m ** 2, self._work, x1, F1)
             if it < 0:
                 return False
             self.newton_iterations += it
@@ -497,12 +500,11 @@ class ContactIntegrator:
             return 0
         big, c, Gg1, D, dD = self._disc(tau)
         if getattr(self, "_rail_rows", (None,))[0] is not big:
-            self._prepare_rail_rows(big, c, D)
-        _, big_w, c_w, Be, Bt, dBe, dBt, Mk = self._rail_rows
+            self._prepare_rail_rows(big, c, Gg1, D, dD)
         x1, F1, iters = np.empty(2 * self.n), np.empty(self.nw), np.zeros(1, np.int64)
         done = jit.substeps_with_rail(tau, self.x, self.F, r, u0, uf_w, Cp, self.wheel_dofs, self._iG,
-                                      self._c15, self.k0, big, c, Gg1, D, dD, big_w, c_w, Be, Bt, dBe, dBt, Mk,
-                                      self.newton_tol_m ** 2, self._work, x1, F1, F_sub, iters)
+                                      self._c15, self.k0, *self._kernel_args, self.newton_tol_m ** 2,
+                                      self._work, x1, F1, F_sub, iters)
         if done:
             self.newton_iterations += int(iters[0])
             self.x, self.F = x1, F1
@@ -684,3 +686,49 @@ class VehicleIntegrator(ContactIntegrator):
     def bogie_accelerations(self) -> np.ndarray:
         """Bogie (bounce m/s^2, pitch rad/s^2) per car: shape (n_cars, 2 bogies, 2)."""
         return self.accelerations()[self._bg].reshape(-1, 2, 2)
+
+
+def _blocks(big, Gg1, wd, n: int, wheel_mats) -> tuple:
+    """Block-diagonal layout of the substep's discretisation for the compiled kernel: the
+    connected parts of the coupling between the states (2n) and the wheels (nw) through big
+    (states <- states and the wheels' inputs w = [x | e0 | g0 | tg0 | e1]), Gg1, the wheel rows
+    and the wheel-by-wheel matrices ``wheel_mats``; a wheel is tied to its DOF's displacement and
+    velocity. For a train, one block per car (the cars couple only through the rail). Returns
+    (rows, nr, whl, nwb, cols, nc, Bb, Gb, BWb, WW): per block its states, wheels and input
+    columns (index arrays padded, with their counts) and its dense parts of big, Gg1, big[wd] and
+    the wheel matrices (zero-padded). Every nonzero of the full matrices lies in a block."""
+    from scipy.sparse.csgraph import connected_components
+
+    n2, nw = 2 * n, len(wd)
+    node_of_col = np.r_[np.arange(n2), n2 + np.tile(np.arange(nw), 4)]     # w column -> graph node
+    adj = np.zeros((n2 + nw, n2 + nw), bool)
+    r, col = np.nonzero(big)
+    adj[r, node_of_col[col]] = True
+    r, j = np.nonzero(Gg1)
+    adj[r, n2 + j] = True
+    for M in wheel_mats:
+        i, j = np.nonzero(M)
+        adj[n2 + i, n2 + j] = True
+    adj[n2 + np.arange(nw), wd] = adj[n2 + np.arange(nw), n + np.asarray(wd)] = True
+    k, label = connected_components(adj, directed=False)
+    rows = [np.flatnonzero(label[:n2] == b) for b in range(k)]
+    whl = [np.flatnonzero(label[n2:] == b) for b in range(k)]
+    cols = [np.r_[rows[b], n2 + (np.arange(4)[:, None] * nw + whl[b][None, :]).ravel()] for b in range(k)]
+    mr, mw, mc = max(map(len, rows)), max(max(map(len, whl)), 1), max(map(len, cols))
+
+    def pad(lists, m):
+        out = np.zeros((k, m), np.int64)
+        for b, x in enumerate(lists):
+            out[b, :len(x)] = x
+        return out, np.array([len(x) for x in lists], np.int64)
+    Bb, Gb, BWb = np.zeros((k, mr, mc)), np.zeros((k, mr, mw)), np.zeros((k, mw, mc))
+    WW = np.zeros((len(wheel_mats), k, mw, mw))
+    for b in range(k):
+        R, W, Cc = rows[b], whl[b], cols[b]
+        Bb[b, :len(R), :len(Cc)] = big[np.ix_(R, Cc)]
+        Gb[b, :len(R), :len(W)] = Gg1[np.ix_(R, W)]
+        BWb[b, :len(W), :len(Cc)] = big[np.ix_(np.asarray(wd)[W], Cc)]
+        for q, M in enumerate(wheel_mats):
+            WW[q, b, :len(W), :len(W)] = M[np.ix_(W, W)]
+    (rows_p, nr), (whl_p, nwb), (cols_p, nc) = pad(rows, mr), pad(whl, mw), pad(cols, mc)
+    return rows_p, nr, whl_p, nwb, cols_p, nc, Bb, Gb, BWb, WW
