@@ -110,6 +110,7 @@ class MetroTrain(ModelSlave):
                                         description=desc, getter=self._get(lst, i)))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
         self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
+        _jit.kernels("_jit_vehicle")   # load the compiled contact kernel now (numba's start-up), not in a step
 
     def _register_substep_variables(self, K):
         """The substep interface for a communication step of K internal steps of the rail (K from

@@ -232,12 +232,17 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
     with tempfile.TemporaryDirectory(prefix="greens_") as tmp:
         if ship_greens:
             model = TrackUnderTrain(parameters, n_wheels, cache_dirs=[Path(tmp), None], roll=roll_outputs)
+            from curvedrail.greens import TAIL_FIT, tail_cache_path
+
             for t in (model.table, model.obs_table, model.roll_table):   # copy what came from the user cache too
                 if t is None:
                     continue
                 src = Path(t.info["cache"])
-                if src.parent != Path(tmp):
-                    shutil.copy2(src, Path(tmp) / src.name)
+                # with the fit of the kernels' tails beside the table (ExpTailConvolution's defaults)
+                tails = [x for x in (tail_cache_path(src, *TAIL_FIT),) if x.exists()]
+                for f in [src] + tails:
+                    if f.parent != Path(tmp):
+                        shutil.copy2(f, Path(tmp) / f.name)
             extra["greens"] = Path(tmp)
         dt = parameters["solver.dt"]
         units = rail_units(n_wheels, substeps)

@@ -230,8 +230,9 @@ class Master:
 
     def initialize(self, t0: float = 0.0, t_end: float | None = None):
         self.t = t0
-        for s in self.slaves.values():
+        for s in self.slaves.values():     # an FMU in a worker process instantiates meanwhile
             s.instantiate()
+        for s in self.slaves.values():
             s.time = t0
             s.call("fmi2SetupExperiment", s.fmu.setupExperiment, None, t0, t_end)
             s.call("fmi2EnterInitializationMode", s.fmu.enterInitializationMode)

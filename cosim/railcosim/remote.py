@@ -206,7 +206,7 @@ class RemoteSlave:
         self.time = 0.0
         self.log: list = []
         self.io_wall_s = self.io_wall_init_s = self.step_wall_s = 0.0
-        self._cache, self._cache_index, self._pending = None, {}, None
+        self._cache, self._cache_index, self._pending, self._deferred = None, {}, None, None
         self._step_key, self._step_buf, self._early = None, None, False
         conn, self._proc = _start_worker(name, str(path), unzip_dir)
         self._conn = _Channel(conn)
@@ -235,6 +235,9 @@ class RemoteSlave:
     def _rpc(self, what: str, msg: tuple):
         if self._pending is not None:
             raise RuntimeError(f"FMU '{self.name}': a step is in flight (call step_wait first)")
+        if self._deferred is not None:       # the reply of a call sent without waiting (instantiate)
+            what0, self._deferred = self._deferred, None
+            self._reply(what0)
         try:
             self._conn.send(msg)
         except OSError:
@@ -255,7 +258,15 @@ class RemoteSlave:
 
     # -- the Slave interface ----------------------------------------------------------------------
     def instantiate(self, logging: bool = True):
-        self._method("instantiate", logging)
+        """Start fmi2Instantiate in the worker and return at once: the next call waits for it (and
+        raises its error), so the master instantiates its other FMUs meanwhile."""
+        if self._pending is not None or self._deferred is not None:
+            raise RuntimeError(f"FMU '{self.name}': a call is in flight")
+        try:
+            self._conn.send(("method", "instantiate", (logging,)))
+        except OSError:
+            raise self._died("fmi2Instantiate") from None
+        self._deferred = "fmi2Instantiate"
         return self
 
     refs = Slave.refs

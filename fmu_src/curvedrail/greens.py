@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import scipy.interpolate
 
 from . import _jit
 from . import _validate as v
@@ -306,6 +305,8 @@ def _interpolate_xi(K, q_xi, M):
     """Periodic cubic spline in the source position, from the tabulated q_xi to all q = 0..M-1."""
     if len(q_xi) == M:
         return K
+    import scipy.interpolate     # here: an FMU that loads its tables from a cache never needs it
+
     qq = np.concatenate([q_xi, [M]])
     y = np.concatenate([K, K[:, :1]], axis=1)
     spl = scipy.interpolate.CubicSpline(qq, y, axis=1, bc_type="periodic")
@@ -463,6 +464,38 @@ def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_pole
     return fine, z, np.concatenate([hot, np.zeros((1, hot.shape[1]))]), fit
 
 
+#: ExpTailConvolution's defaults: candidate exact parts (s), poles, largest fit error
+TAIL_FIT = ((0.008, 0.02, 0.05), 16, 2e-3)
+
+
+def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float) -> Path:
+    """File of :func:`exp_tail_tables` for the table cached at ``table_path`` (beside it)."""
+    spec = json.dumps([[float(x) for x in np.atleast_1d(fine_s)], int(n_poles), float(max_fit_error)])
+    p = Path(table_path)
+    return p.with_name(f"{p.stem}.tail-{hashlib.sha256(spec.encode()).hexdigest()[:12]}.npz")
+
+
+def exp_tail_tables_cached(table: GreensTable, fine_s=(0.008, 0.02, 0.05), n_poles: int = 16,
+                           max_fit_error: float = 2e-3):
+    """:func:`exp_tail_tables` of the table's kernels, kept beside the table's cache file (the
+    fit takes a third of a second; loading it some milliseconds). Without a cache file, or if the
+    folder is read-only, it is computed (and not saved)."""
+    src = table.info.get("cache")
+    path = tail_cache_path(src, fine_s, n_poles, max_fit_error) if src else None
+    if path is not None and path.exists():
+        z = np.load(path)
+        return int(z["fine"]), z["z"], z["hot"], json.loads(str(z["fit"]))
+    out = exp_tail_tables(table.K, table.dt, fine_s, n_poles, max_fit_error)
+    if path is not None:
+        tmp = path.with_name(path.stem + ".tmp.npz")
+        try:
+            np.savez(tmp, fine=out[0], z=out[1], hot=out[2], fit=json.dumps(out[3]))
+            os.replace(tmp, path)
+        except OSError:
+            pass
+    return out
+
+
 class ExpTailConvolution(Convolution):
     """:class:`Convolution` with each kernel's tail represented by damped exponentials.
 
@@ -484,11 +517,11 @@ class ExpTailConvolution(Convolution):
     batched product per step give the whole update.
     """
 
-    def __init__(self, table: GreensTable, initial_forces=None, fine_s=(0.008, 0.02, 0.05), n_poles: int = 16,
-                 max_fit_error: float = 2e-3):
+    def __init__(self, table: GreensTable, initial_forces=None, fine_s=TAIL_FIT[0], n_poles: int = TAIL_FIT[1],
+                 max_fit_error: float = TAIL_FIT[2]):
         super().__init__(table)
         K, mem, M = table.K, self.mem, table.M
-        self.fine, z, self._hot, self.fit = exp_tail_tables(K, table.dt, fine_s, n_poles, max_fit_error)
+        self.fine, z, self._hot, self.fit = exp_tail_tables_cached(table, fine_s, n_poles, max_fit_error)
         self._z = z
         f, P = self.fine, len(z)
         Kf = K[:, :, :f].reshape(-1, f)

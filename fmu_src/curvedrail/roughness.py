@@ -40,7 +40,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 
 from ._validate import ParameterError, finite_array, positive
 
@@ -242,6 +241,8 @@ def third_octave_analysis(r_m, dx_m: float, bands, segment_length_m: float = 10.
     dx = positive("dx_m", dx_m)
     r = np.asarray(r_m, float)
     nseg = min(r.size, int(round(segment_length_m / dx)))
+    import scipy.signal          # here: the vehicle FMU does not need it to run
+
     nu, P = scipy.signal.welch(r, fs=1.0 / dx, window="hann", nperseg=nseg, detrend="linear",
                                scaling="density")   # P: m^2/(cycle/m), one-sided
     dnu = nu[1] - nu[0]
