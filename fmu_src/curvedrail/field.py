@@ -22,7 +22,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from .params import RailSection
 
@@ -125,6 +124,7 @@ def transfer_expm(A: np.ndarray, length) -> np.ndarray:
     ``length`` may be an array broadcasting against A's leading axes.
     """
     L = np.asarray(length, dtype=float)
+    import scipy.linalg    # here, not at the top: a rail FMU that loads its tables never needs it
     return scipy.linalg.expm(A * L[..., None, None])
 
 
@@ -172,6 +172,7 @@ def expm_fast(M: np.ndarray, theta: float = 0.5, order: int = 12) -> np.ndarray:
     if M.ndim == 2:
         return expm_fast(M[None], theta, order)[0]
     big = np.abs(M).reshape(-1, *M.shape[-2:]).max(axis=0)
+    import scipy.linalg    # here, not at the top: a rail FMU that loads its tables never needs it
     _, (sc, _) = scipy.linalg.matrix_balance(big + np.eye(M.shape[-1]) * 1e-300, permute=False, separate=True)
     Mb = M * (sc[None, :] / sc[:, None])
     norm = np.abs(Mb).sum(axis=-2).max()

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
 from . import _validate as v
 from .field import field_matrix, layout_for, state_scale, transfer_expm
@@ -196,6 +195,7 @@ class FiniteBeam:
         for node, bc in ((0, self.left), (len(nodes) - 1, self.right)):
             for j in self._fixed(bc):
                 rhs[node * m + j] = 0.0
+        import scipy.linalg    # here, not at the top: the FMUs do not need it
         U = np.stack([scipy.linalg.solve_banded((bw, bw), ab[k], rhs, check_finite=False) for k in range(len(f))])
         U = U.reshape(len(f), len(nodes), m) * self.D[m:]
         return nodes, U
