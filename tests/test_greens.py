@@ -208,6 +208,26 @@ def test_cache_roundtrip_and_key(tmp_path):
     assert table_key(*args, 1e-5, 0.25, 16) != key and table_key(*args, 1e-4, 0.25, 8) != key
 
 
+def test_tail_fit_kept_beside_the_cached_table(tmp_path):
+    # ExpTailConvolution's fit of the kernels' tails is saved beside the table's cache file and
+    # loaded from there (exp_tail_tables_cached). Reference: exp_tail_tables computed afresh on
+    # the same kernels: the engine built from the saved fit has the same exact part, poles, rows
+    # and report, bit for bit; a second table (another speed) gets a fit of its own.
+    from curvedrail.greens import TAIL_FIT, ExpTailConvolution, exp_tail_tables, tail_cache_path
+
+    tab = greens_table(TRACK, V50, [0.0, -2.5], 2e-4, memory_s=0.3, cache=tmp_path)
+    side = tail_cache_path(tab.info["cache"], *TAIL_FIT)
+    assert not side.exists()
+    first = ExpTailConvolution(tab)
+    assert side.exists() and first.fit["used"]
+    again = ExpTailConvolution(greens_table(TRACK, V50, [0.0, -2.5], 2e-4, memory_s=0.3, cache=tmp_path))
+    fine, z, hot, fit = exp_tail_tables(tab.K, tab.dt, *TAIL_FIT)
+    for eng in (first, again):
+        assert eng.fine == fine and np.array_equal(eng._z, z) and np.array_equal(eng._hot, hot) and eng.fit == fit
+    other = greens_table(TRACK, V50 + 1.0, [0.0, -2.5], 2e-4, memory_s=0.3, cache=tmp_path)
+    assert tail_cache_path(other.info["cache"], *TAIL_FIT) != side
+
+
 def test_bad_input_names_the_parameter():
     for bad in (0.0, -5.0):
         with pytest.raises(ParameterError, match="speed_m_per_s"):

@@ -379,6 +379,35 @@ def test_compiled_substep_with_rail_equals_the_numpy_code():
     np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())
 
 
+def test_block_layout_holds_every_nonzero_one_block_per_car():
+    # The compiled kernel multiplies only the blocks found by vehicle._blocks (the connected
+    # parts of the discretisation). Reference: the dense matrices themselves. For the six-car
+    # train: six blocks of 20 states and 4 wheels (the cars couple only through the rail), and
+    # the blocks put back together give big, Gg1 and the wheel rows exactly (no nonzero lost).
+    from curvedrail.train_model import TrainModel, metro_defaults as train_defaults
+    from curvedrail.vehicle import _blocks
+
+    tm_ = TrainModel(train_defaults(), 6)
+    tm_.initialize(1e-3)
+    itg = tm_.integrator
+    big, c, Gg1, D, dD = itg._disc(1e-4)
+    itg._prepare_rail_rows(big, c, Gg1, D, dD)
+    Be, Bt, Mk = itg._rail_rows[3], itg._rail_rows[4], itg._rail_rows[7]
+    rows, nr, whl, nwb, cols, nc, Bb, Gb, BWb, WW = _blocks(big, Gg1, itg.wheel_dofs, itg.n, [Be, Bt, D, Mk])
+    assert len(rows) == 6 and set(nr) == {20} and set(nwb) == {4} and set(nc) == {36}
+    B2, G2, W2 = np.zeros_like(big), np.zeros_like(Gg1), np.zeros((itg.nw, big.shape[1]))
+    M2 = [np.zeros_like(Be) for _ in range(4)]
+    for b in range(len(rows)):
+        R, W, C = rows[b, :nr[b]], whl[b, :nwb[b]], cols[b, :nc[b]]
+        B2[np.ix_(R, C)] = Bb[b, :nr[b], :nc[b]]
+        G2[np.ix_(R, W)] = Gb[b, :nr[b], :nwb[b]]
+        W2[np.ix_(W, C)] = BWb[b, :nwb[b], :nc[b]]
+        for q in range(4):
+            M2[q][np.ix_(W, W)] = WW[q, b, :nwb[b], :nwb[b]]
+    assert np.array_equal(B2, big) and np.array_equal(G2, Gg1) and np.array_equal(W2, big[itg.wheel_dofs])
+    assert all(np.array_equal(a, b) for a, b in zip(M2, (Be, Bt, D, Mk)))
+
+
 def test_substeps_in_one_kernel_call_equal_the_substep_loop():
     # TrainModel.step_substeps runs the K substeps of a communication step in one call of the
     # compiled kernel (_jit_vehicle.substeps_with_rail). Reference: the same steps one substep at
