@@ -8,6 +8,8 @@ Variables (wheels i = 1..N numbered from the front of the train; positions are a
               u_free[i], C[i]  interface model of the next step: u[i] at its end = u_free[i] + C[i] F[i]
               u_free2[i], C2_lag1[i], C2[i]  the same two steps ahead (for a pipelined master)
               obs.u, obs.v, obs.a  at the fixed observation point (m, m/s, m/s2, positive down)
+              (built with substeps K: F_sub in; u_sub, u_free_sub, C_sub, u_next, u_free_sub_next,
+              C_sub_next, obs.*_sub out; calculated parameters own.*: the own-kernel table)
   parameters  speed, track.*, rail.*, support.type, pad.*, sleeper.mass, ballast.*, wheel.s0[i],
               obs.s, solver.*  (see curvedrail.track_model.RAIL_PARAMETERS)
 The number of wheels and the default values come from CurvedRailTrack.json in the resources

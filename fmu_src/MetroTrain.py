@@ -14,6 +14,8 @@ front to rear; displacements, velocities and accelerations positive down, pitch 
               car[k].bogie[j].a, car[k].bogie[j].a_pitch  bogie bounce (m/s2) and pitch (rad/s2) acceleration
   parameters  car.*, bogie.*, wheelset.mass, wheel.radius, susp.*, contact.tread, gravity, speed, s_front,
               roughness.*, solver.h_max  (see curvedrail.train_model.TRAIN_PARAMETERS)
+              coupling.substeps, rail_own.*  (built with substeps: the substep interface, and the
+                                     rail's own-kernel table that replaces the C_rail_sub inputs)
 The number of cars and the default values come from MetroTrain.json in the resources folder
 ({"n_cars": ..., "parameters": {...}}, written by the builder). The rail inputs at the end of
 initialization are the static rail displacements under the wheels: the train starts in static
@@ -165,7 +167,7 @@ class MetroTrain(ModelSlave):
         """Parameters rail_own.M, rail_own.dt, rail_own.phase0[i], rail_own.C[p,l] (p <= M from the
         build config, l <= K): the rail FMU's own-kernel table (its calculated parameters own.*,
         copied once by the master). With rail_own.M > 0 the vehicle builds the substep model's
-        compliances C_rail_sub of every step from it (curvedrail.track_model.own_compliances) and
+        compliances C_rail_sub of every step from it (curvedrail.track_model.own_compliance_lookup) and
         its C_rail_sub inputs are not used; with 0 (the default) they are."""
         self.M_own, self._own = M, {"M": 0, "dt": 0.0}
         if M <= 0:
@@ -190,7 +192,8 @@ class MetroTrain(ModelSlave):
                       self._get(self._own_C, q * K + lag), self._set(self._own_C, q * K + lag))
 
     def _check_own_table(self):
-        """The own-kernel table as arrays (None if rail_own.M = 0); bad values raise ParameterError."""
+        """(lookup k0 -> C_rail_sub packed, rail_own.dt) of the own-kernel table, or None if
+        rail_own.M = 0; bad values raise ParameterError."""
         M = self._own["M"]
         if not self.M_own or M == 0:
             return None
