@@ -198,6 +198,10 @@ def test_own_kernel_table_gives_the_compliances_sent_every_step(tmp_path, monkey
     assert own.summary["own_kernel_table"] and not sent.summary["own_kernel_table"]
     assert own.report.error is None and sent.report.error is None
     assert (tmp_path / "own" / "results.csv").read_text() == (tmp_path / "sent" / "results.csv").read_text()
+    # the table's calculated parameters are declared as FMI 2.0 wants (InitialUnknowns): fmpy's validator
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmus / "CurvedRailTrack.fmu")) == [] and validate_fmu(str(fmus / "MetroTrain.fmu")) == []
     # a table that does not fit the vehicle's build is an initialisation error that names it
     from railcosim.fmi import FMUError, Slave
 

@@ -153,6 +153,7 @@ def postprocess_model_description(fmu: Path, units: dict[str, str], no_feedthrou
                 unk.set("dependencies", " ".join(deps))
                 if deps:
                     unk.set("dependenciesKind", " ".join(["fixed"] * len(deps)))
+    _initial_unknowns(root)
     ET.indent(root)
     data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
     tmp = fmu.with_suffix(".tmp")
@@ -161,6 +162,23 @@ def postprocess_model_description(fmu: Path, units: dict[str, str], no_feedthrou
         for name, content in others.items():
             z.writestr(name, content)
     tmp.replace(fmu)
+
+
+def _initial_unknowns(root):
+    """ModelStructure/InitialUnknowns as FMI 2.0 requires it (pythonfmu writes none): the
+    calculated parameters and the outputs whose initial value is calculated or approximate, each
+    without a dependencies attribute (it may depend on every known)."""
+    svs = list(root.find("ModelVariables"))
+    idx = [k + 1 for k, v in enumerate(svs) if v.get("causality") == "calculatedParameter"
+           or (v.get("causality") == "output" and v.get("initial") in ("approx", "calculated"))]
+    ms = root.find("ModelStructure")
+    old = ms.find("InitialUnknowns")
+    if old is not None:
+        ms.remove(old)
+    if idx:
+        iu = ET.SubElement(ms, "InitialUnknowns")
+        for k in idx:
+            ET.SubElement(iu, "Unknown", index=str(k))
 
 
 # ----------------------------------------------------------------------------------------------
