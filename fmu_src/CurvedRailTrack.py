@@ -261,7 +261,8 @@ class CurvedRailTrack(ModelSlave):
             return
         K = self.K_sub
         self._next_used = True
-        u_end, u_free, _ = self.model.interface_after(np.array(self._F_sub).reshape(self.n, K), packed=True)
+        F_w = self._F_w = np.array(self._F_sub).reshape(self.n, K)       # kept for the coming doStep
+        u_end, u_free, _ = self.model.interface_after(F_w, packed=True)
         self._u_next[:] = u_end.tolist()
         self._u_free_sub_next[:] = u_free.ravel().tolist()
         self._next_of = list(self._F_sub)
@@ -382,8 +383,11 @@ class CurvedRailTrack(ModelSlave):
                 if self.model.substeps(step_size) != K:
                     raise ParameterError(f"step_size = {step_size!r} is invalid: with coupling.substeps = {K} it must be "
                                          f"{K} internal steps ({K * self.model.dt!r} s)")
-                F_seq = np.ascontiguousarray(np.array(self._F_sub).reshape(self.n, K).T)
-                u_seq = self.model.step_sequence(F_seq)
+                if self._next_of is not None and self._next_of == self._F_sub:   # read by _interface_next
+                    F_w = self._F_w
+                else:
+                    F_w = np.array(self._F_sub).reshape(self.n, K)
+                u_seq = self.model.step_sequence(F_w, wheel_major=True)
                 self._u_sub[:] = u_seq.T.ravel().tolist()
                 self._obs_sub[:] = self.model.obs_seq.T.ravel().tolist()
                 if self._next_used:          # a master reads u_next, u_free_sub_next: their force-free

@@ -324,16 +324,19 @@ class TrackUnderTrain:
         u += (others * F_last[c._slot_src]).sum(axis=1)
         return u, C_lag1, C2
 
-    def step_sequence(self, F_seq, fused: bool = True) -> np.ndarray:
+    def step_sequence(self, F_seq, fused: bool = True, wheel_major: bool = False) -> np.ndarray:
         """Advance by len(F_seq) internal steps, the forces F_seq[k] (N, shape (K, n)) held over
         step k; returns u at the end of every step (m, (K, n)) and obs_seq (u, v, a at the
         observation point after every step, (K, 3)) in ``self.obs_seq``. ``fused``: the steps in
-        one call of the compiled kernel when it applies (no roll outputs), else one at a time."""
+        one call of the compiled kernel when it applies (no roll outputs), else one at a time.
+        ``wheel_major``: F_seq given as F_w[i, k] (n, K), the rail FMU's layout."""
         F_seq = np.asarray(F_seq, dtype=float)
         conv, observer, roll = self.conv, self.observer, self.roll_conv
         if (fused and roll is None and conv.use_jit and observer.use_jit and math.isfinite(F_seq.sum())
                 and (jit := _jit.kernels("_jit_rail")) is not None):
-            return self._step_sequence_jit(jit, F_seq)
+            return self._step_sequence_jit(jit, np.ascontiguousarray(F_seq if wheel_major else F_seq.T))
+        if wheel_major:
+            F_seq = F_seq.T
         u_seq, obs_seq = np.empty((len(F_seq), self.n)), np.empty((len(F_seq), 3))
         for k, F in enumerate(F_seq):
             F = self.check_forces(F)
@@ -349,14 +352,15 @@ class TrackUnderTrain:
         self.obs_seq = obs_seq
         return u_seq
 
-    def _step_sequence_jit(self, jit, F_seq) -> np.ndarray:
+    def _step_sequence_jit(self, jit, F_w) -> np.ndarray:
         """:meth:`step_sequence` in one call of the compiled kernel (_jit_rail.step_sequence: the
-        same steps of the convolution and the observer as one at a time)."""
+        same steps of the convolution and the observer as one at a time); F_w wheel-major (n, K),
+        contiguous."""
         c, o = self.conv, self.observer
-        K = len(F_seq)
+        K = F_w.shape[1]
         u_seq, obs_u, heads = np.empty((K, self.n)), np.empty(K), np.zeros(2, np.int64)
         u_prev = c.u
-        jit.step_sequence(np.ascontiguousarray(F_seq.T), c._slot_src, c._rows, c.k, c._hot, c.fine, len(c._hot) - 1,
+        jit.step_sequence(F_w, c._slot_src, c._rows, c.k, c._hot, c.fine, len(c._hot) - 1,
                           c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, o._x0_arr, o._order, o._dxdk, o.k,
                           float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads)
         c.head, c.k = int(heads[0]), c.k + K
