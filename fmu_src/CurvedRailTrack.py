@@ -27,7 +27,6 @@ from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 
 import curvedrail.periodic
-from curvedrail import _jit
 from curvedrail._validate import ParameterError
 from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, metro_defaults, pack_rows
 from curvedrail_fmi import ModelSlave
@@ -123,7 +122,6 @@ class CurvedRailTrack(ModelSlave):
                                         getter=self._get(self._obs, k)))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
         self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
-        _jit.kernels("_jit_rail")   # load the compiled steps now (numba's start-up, about 1 s), not in a step
 
     # -- variable plumbing ---------------------------------------------------------------------
     def _register_substep_variables(self, K):
