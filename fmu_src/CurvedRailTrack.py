@@ -162,17 +162,10 @@ class CurvedRailTrack(ModelSlave):
                                                         f"after internal step {k + 1} of the next step if its force were "
                                                         f"zero over it and the others' stayed as they are",
                                             getter=self._get_before(self._interface_sub, self._u_free_sub, i * K + k)))
-        r = 0
-        for i in range(n):
-            for k in range(K):
-                for j in range(k + 1):
-                    self.register_variable(Real(
-                        f"C_sub[{i + 1},{k + 1},{j + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                        description=f"Substep interface model: displacement under wheel {i + 1} after internal step "
-                                    f"{k + 1} of the next step per unit own force over its internal step {j + 1}; "
-                                    f"u_sub[{i + 1},k] = u_free_sub[{i + 1},k] + sum_j C_sub[{i + 1},k,j] F_sub[{i + 1},j]",
-                        getter=self._get_before(self._interface_sub, self._C_sub, r)))
-                    r += 1
+        self._register_packed("C_sub", self._C_sub, self._interface_sub, lambda i, k, j: (
+            f"Substep interface model: displacement under wheel {i} after internal step {k} of the next step per "
+            f"unit own force over its internal step {j}; u_sub[{i},k] = u_free_sub[{i},k] + sum_j C_sub[{i},k,j] "
+            f"F_sub[{i},j]"))
         # the model after the coming step, given the F_sub set for it (direct feedthrough)
         self._u_next, self._u_free_sub_next = [0.0] * n, [0.0] * (n * K)
         self._C_sub_next = [0.0] * (n * K * (K + 1) // 2)
@@ -191,22 +184,26 @@ class CurvedRailTrack(ModelSlave):
                     description=f"As u_free_sub[{i + 1},{k + 1}], for the step after the coming one, given the F_sub "
                                 f"set for the coming one (the other wheels' forces then held at their last value)",
                     getter=self._get_before(self._interface_next, self._u_free_sub_next, i * K + k)))
-        r = 0
-        for i in range(n):
-            for k in range(K):
-                for j in range(k + 1):
-                    self.register_variable(Real(
-                        f"C_sub_next[{i + 1},{k + 1},{j + 1}]", causality=C.output, variability=V.continuous,
-                        initial=I.exact, description=f"As C_sub[{i + 1},{k + 1},{j + 1}], for the step after the coming one "
-                                                     f"(independent of the inputs)",
-                        getter=self._get_before(self._interface_C_next, self._C_sub_next, r)))
-                    r += 1
+        self._register_packed("C_sub_next", self._C_sub_next, self._interface_C_next, lambda i, k, j: (
+            f"As C_sub[{i},{k},{j}], for the step after the coming one (independent of the inputs)"))
         for q, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
             for k in range(K):
                 self.register_variable(Real(f"{name}_sub[{k + 1}]", causality=C.output, variability=V.continuous,
                                             initial=I.exact, description=f"Rail vertical {what} at the observation point "
                                                                          f"after internal step {k + 1} of the last step",
                                             getter=self._get(self._obs_sub, q * K + k)))
+
+    def _register_packed(self, name, lst, hook, describe):
+        """Outputs name[i,k,j] (j <= k, 1-based; m/N) read from lst packed wheel by wheel by rows
+        after ``hook``; describe(i, k, j) gives each description."""
+        n, K, r = self.n, self.K_sub, 0
+        for i in range(1, n + 1):
+            for k in range(1, K + 1):
+                for j in range(1, k + 1):
+                    self.register_variable(Real(
+                        f"{name}[{i},{k},{j}]", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                        initial=Fmi2Initial.exact, description=describe(i, k, j), getter=self._get_before(hook, lst, r)))
+                    r += 1
 
     def _register_own_table(self, M):
         """The wheels' own kernels as one table (calculated parameters, set at the end of

@@ -183,7 +183,7 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
 
 def test_own_kernel_table_gives_the_compliances_sent_every_step(tmp_path, monkeypatch):
     # The pipelined master copies the rail's own-kernel table (own.*) to the vehicle once, and
-    # the vehicle builds C_sub of every step from it (track_model.own_compliances). Reference:
+    # the vehicle builds C_sub of every step from it (track_model.own_compliance_lookup). Reference:
     # the same run with C_sub_next read from the rail and sent to the vehicle every step (what
     # the master does when either FMU lacks the table): the lookup gives the same numbers, so
     # results.csv is identical, and the rail's own.* are as the engine's table says.

@@ -475,8 +475,8 @@ def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float) -> P
     return p.with_name(f"{p.stem}.tail-{hashlib.sha256(spec.encode()).hexdigest()[:12]}.npz")
 
 
-def exp_tail_tables_cached(table: GreensTable, fine_s=(0.008, 0.02, 0.05), n_poles: int = 16,
-                           max_fit_error: float = 2e-3):
+def exp_tail_tables_cached(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int = TAIL_FIT[1],
+                           max_fit_error: float = TAIL_FIT[2]):
     """:func:`exp_tail_tables` of the table's kernels, kept beside the table's cache file (the
     fit takes a third of a second; loading it some milliseconds). Without a cache file, or if the
     folder is read-only, it is computed (and not saved)."""

@@ -446,16 +446,16 @@ class ContactIntegrator:
 
     def _prepare_rail_rows(self, big, c, Gg1, D, dD):
         """The wheel rows of the discretisation ``big`` that the substeps against the rail use,
-        and their block layout for the compiled kernel (``_rail_blocks``, see
-        _jit_vehicle.substep_with_rail)."""
+        and the compiled kernel's arguments after k0 (``_kernel_args``: constants, diagonals and
+        the block layout, see _jit_vehicle.substep_with_rail)."""
         wd, n2, nw = self.wheel_dofs, 2 * self.n, self.nw
         big_w = np.ascontiguousarray(big[wd])
         Be = big_w[:, n2 + 3 * nw:] + np.eye(nw)          # d(delta*)/d e1 through the e1 input ...
         Bt = np.ascontiguousarray(big_w[:, n2 + 2 * nw:n2 + 3 * nw])   # ... and through tg0 (times kap)
         Mk = np.eye(nw) + D * self.k0                      # I + D diag(k0)
-        self._rail_rows = (big, big_w, c[wd].copy(), Be, Bt, np.diag(Be).copy(), np.diag(Bt).copy(), Mk)
-        # the compiled kernel's arguments after k0: constants, diagonals, the block layout
-        self._kernel_args = ((c, dD) + self._rail_rows[2:3] + self._rail_rows[5:7] + (np.diag(Mk).copy(),)
+        c_w, dBe, dBt = c[wd].copy(), np.diag(Be).copy(), np.diag(Bt).copy()
+        self._rail_rows = (big, big_w, c_w, Be, Bt, dBe, dBt, Mk)
+        self._kernel_args = ((c, dD, c_w, dBe, dBt, np.diag(Mk).copy())
                              + _blocks(big, Gg1, wd, self.n, [Be, Bt, D, Mk]))
 
     def substep_with_rail(self, tau, e0, r1, u_free, C) -> bool:
