@@ -249,24 +249,126 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
     extra = {}
     with tempfile.TemporaryDirectory(prefix="greens_") as tmp:
         if ship_greens:
-            model = TrackUnderTrain(parameters, n_wheels, cache_dirs=[Path(tmp), None], roll=roll_outputs)
-            from curvedrail.greens import TAIL_FIT, tail_cache_path
-
-            for t in (model.table, model.obs_table, model.roll_table):   # copy what came from the user cache too
-                if t is None:
-                    continue
-                src = Path(t.info["cache"])
-                # with the fit of the kernels' tails beside the table (ExpTailConvolution's defaults)
-                tails = [x for x in (tail_cache_path(src, *TAIL_FIT),) if x.exists()]
-                for f in [src] + tails:
-                    if f.parent != Path(tmp):
-                        shutil.copy2(f, Path(tmp) / f.name)
-            extra["greens"] = Path(tmp)
+            extra["greens"] = _greens_for(parameters, n_wheels, Path(tmp), roll_outputs)
         dt = parameters["solver.dt"]
         units = rail_units(n_wheels, substeps)
         units.update(own_table_units("own", n_wheels, M, substeps))
         return build_fmu("CurvedRailTrack", config, out_dir, units, True, extra,
                          {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt * max(1, substeps)})
+
+
+def _greens_for(parameters: dict, n_wheels: int, folder: Path, roll: bool = False) -> Path:
+    """Compute (or take from the user cache) the rail's Green's function tables for these
+    parameters and put them, with the fit of the kernels' tails, into ``folder`` (to ship in an
+    FMU's resources/greens)."""
+    from curvedrail.greens import TAIL_FIT, tail_cache_path
+    from curvedrail.track_model import TrackUnderTrain
+
+    model = TrackUnderTrain(parameters, n_wheels, cache_dirs=[folder, None], roll=roll)
+    for t in (model.table, model.obs_table, model.roll_table):   # copy what came from the user cache too
+        if t is None:
+            continue
+        src = Path(t.info["cache"])
+        tails = [x for x in (tail_cache_path(src, *TAIL_FIT),) if x.exists()]
+        for f in [src] + tails:
+            if f.parent != folder:
+                shutil.copy2(f, folder / f.name)
+    return folder
+
+
+# ----------------------------------------------------------------------------------------------
+# The contact-in-track form: CurvedRailTrackContact.fmu (rail + contact + roughness) and
+# MetroTrainContact.fmu (the train without contact)
+# ----------------------------------------------------------------------------------------------
+FORMS = ("force", "contact")
+
+
+def form_of(case: dict) -> str:
+    """[coupling] form: 'force' (rail: forces in, displacements out; the default) or 'contact'
+    (the rail holds the contact: wheel motion in, forces out)."""
+    from . import cases
+
+    form = case.get("coupling", {}).get("form", "force")
+    if form not in FORMS:
+        raise cases.ParameterError(f"coupling.form = {form!r} is invalid: must be one of {list(FORMS)}")
+    return form
+
+
+def rail_contact_parameters_from_case(case: dict, wheel_positions, static_loads) -> dict:
+    """Flat parameters of CurvedRailTrackContact: the rail's (as the force form), the static wheel
+    loads and the contact and roughness values of the vehicle FMU."""
+    from curvedrail.contact_track import CONTACT_PARAMETERS
+    from . import cases
+
+    p = rail_parameters_from_case(case, wheel_positions)
+    if any(p.pop(f"wheel.e[{i}]") != 0.0 for i in range(1, len(wheel_positions) + 1)):
+        raise cases.ParameterError("train.contact_offset_m is invalid with coupling.form = 'contact': must be 0 "
+                                   "(eccentric contact is offered in the force form only)")
+    p.update({f"wheel.F_static[{i}]": float(F) for i, F in enumerate(static_loads, start=1)})
+    veh, _ = vehicle_parameters_from_case(case)
+    p.update({spec.name: veh[spec.name] for spec in CONTACT_PARAMETERS})
+    return p
+
+
+def contact_rail_units(n_wheels: int) -> dict[str, str]:
+    from curvedrail.contact_track import CONTACT_PARAMETERS
+    from curvedrail.track_model import RAIL_PARAMETERS
+
+    units = {p.name: p.unit for p in RAIL_PARAMETERS if not p.integer}
+    units.update({p.name: p.unit for p in CONTACT_PARAMETERS if p.kind == "real"})
+    for i in range(1, n_wheels + 1):
+        units.update({f"z_wheel[{i}]": "m", f"v_wheel[{i}]": "m/s", f"F[{i}]": "N", f"F_end[{i}]": "N",
+                      f"u[{i}]": "m", f"v[{i}]": "m/s", f"contact_lost[{i}]": "1", f"wheel.s0[{i}]": "m",
+                      f"wheel.F_static[{i}]": "N"})
+    units.update({"obs.u": "m", "obs.v": "m/s", "obs.a": "m/s2"})
+    return units
+
+
+def contact_vehicle_units(n_cars: int) -> dict[str, str]:
+    from curvedrail.train_model import TRAIN_PARAMETERS
+
+    units = {p.name: p.unit for p in TRAIN_PARAMETERS if p.kind == "real"}
+    for i in range(1, 4 * n_cars + 1):
+        units.update({f"F[{i}]": "N", f"z_wheel[{i}]": "m", f"v_wheel[{i}]": "m/s"})
+    for k in range(1, n_cars + 1):
+        units.update({f"car[{k}].a_carbody": "m/s2", f"car[{k}].a_pitch": "rad/s2"})
+        for j in (1, 2):
+            units.update({f"car[{k}].bogie[{j}].a": "m/s2", f"car[{k}].bogie[{j}].a_pitch": "rad/s2"})
+    return units
+
+
+def _roughness_file_resource(p: dict, extra: dict):
+    """A roughness file (type 'file') goes into the FMU's resources; the parameter names it there."""
+    if p.get("roughness.type") == ROUGHNESS_TYPES["file"] and p.get("roughness.file"):
+        src = Path(p["roughness.file"])
+        extra[src.name] = src
+        p["roughness.file"] = src.name
+
+
+def build_contact_fmus(case: dict, out_dir: Path, ship_greens: bool = True) -> dict[str, Path]:
+    """DIR/CurvedRailTrackContact.fmu and DIR/MetroTrainContact.fmu for the case (the contact-in-track
+    form); returns {'rail': path, 'vehicle': path}."""
+    from curvedrail.vehicle import VehicleModel
+    from . import cases
+
+    model = VehicleModel(cases.train_from(case))
+    s0 = model.wheel_positions(cases.front_position(case))
+    n = len(s0)
+    p = rail_contact_parameters_from_case(case, s0, model.static_wheel_loads())
+    dt = p["solver.dt"]
+    K = max(1, substeps_of(case))
+    experiment = {"startTime": 0.0, "stopTime": 1.0, "stepSize": dt * K}
+    extra = {}
+    _roughness_file_resource(p, extra)
+    with tempfile.TemporaryDirectory(prefix="greens_") as tmp:
+        if ship_greens:
+            extra["greens"] = _greens_for(p, n, Path(tmp))
+        rail = build_fmu("CurvedRailTrackContact", {"n_wheels": n, "parameters": p}, out_dir, contact_rail_units(n),
+                         True, extra, experiment)
+    pv, n_cars = vehicle_parameters_from_case(case)     # its roughness values are not used
+    vehicle = build_fmu("MetroTrainContact", {"n_cars": n_cars, "parameters": pv}, out_dir,
+                        contact_vehicle_units(n_cars), True, None, experiment)
+    return {"rail": rail, "vehicle": vehicle}
 
 
 def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
@@ -355,10 +457,7 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
     """MetroTrain.fmu for the case's train; a roughness file (type 'file') is shipped inside."""
     p, n_cars = vehicle_parameters_from_case(case)
     extra = {}
-    if p["roughness.type"] == ROUGHNESS_TYPES["file"] and p["roughness.file"]:
-        src = Path(p["roughness.file"])
-        extra[src.name] = src
-        p["roughness.file"] = src.name
+    _roughness_file_resource(p, extra)
     K = substeps_of(case)
     dt_rail = float(case.get("simulation", {}).get("dt_s", 1e-4))
     dt = dt_rail * max(1, K)

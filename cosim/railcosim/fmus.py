@@ -1,4 +1,9 @@
-"""`curvedrail build-fmus`: the rail FMU and the vehicle FMU of a case, built side by side."""
+"""`curvedrail build-fmus`: the rail FMU and the vehicle FMU of a case, built side by side.
+
+Two coupling forms (``[coupling] form``, or ``forms`` here): 'force' writes CurvedRailTrack.fmu,
+MetroTrain.fmu and CurvedRailCosim.ssp; 'contact' writes CurvedRailTrackContact.fmu,
+MetroTrainContact.fmu and CurvedRailCosimContact.ssp (railcosim.contact_form).
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,17 +11,25 @@ from pathlib import Path
 from . import build, cases, ssp
 
 
-def build_fmus(case_name, out_dir: Path, ship_greens: bool = True) -> dict[str, Path]:
-    """Build DIR/CurvedRailTrack.fmu (and DIR/MetroTrain.fmu) for the case; returns their paths."""
+def build_fmus(case_name, out_dir: Path, ship_greens: bool = True, forms=None) -> dict[str, Path]:
+    """Build the case's FMUs and SSP archives of each form in ``forms`` (default: the case's
+    coupling.form) into out_dir; returns their paths: 'rail', 'vehicle' (the force form) and
+    'rail_contact', 'vehicle_contact', and 'ssp', 'ssp_contact'."""
     from curvedrail.vehicle import VehicleModel
 
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
-    model = VehicleModel(cases.train_from(case))
-    s0 = model.wheel_positions(cases.front_position(case))
-    params = build.rail_parameters_from_case(case, s0)
-    out = {"rail": build.build_rail_fmu(params, len(s0), out_dir, static_forces=model.static_wheel_loads(),
-                                        ship_greens=ship_greens, substeps=build.substeps_of(case))}
-    if hasattr(build, "build_vehicle_fmu"):
+    forms = [build.form_of(case)] if forms is None else list(forms)
+    out = {}
+    if "force" in forms:
+        model = VehicleModel(cases.train_from(case))
+        s0 = model.wheel_positions(cases.front_position(case))
+        params = build.rail_parameters_from_case(case, s0)
+        out["rail"] = build.build_rail_fmu(params, len(s0), out_dir, static_forces=model.static_wheel_loads(),
+                                           ship_greens=ship_greens, substeps=build.substeps_of(case))
         out["vehicle"] = build.build_vehicle_fmu(case, out_dir)
-    ssp.write_ssp(out, Path(out_dir) / ssp.ARCHIVE, case)   # DIR/CurvedRailCosim.ssp (both FMUs, wiring, parameters)
+        out["ssp"] = ssp.write_ssp({"rail": out["rail"], "vehicle": out["vehicle"]}, Path(out_dir) / ssp.ARCHIVE, case)
+    if "contact" in forms:
+        pair = build.build_contact_fmus(case, out_dir, ship_greens=ship_greens)
+        out["rail_contact"], out["vehicle_contact"] = pair["rail"], pair["vehicle"]
+        out["ssp_contact"] = ssp.write_ssp(pair, Path(out_dir) / ssp.ARCHIVE_CONTACT, case)
     return out

@@ -47,6 +47,7 @@ SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 ARCHIVE = "CurvedRailCosim.ssp"
+ARCHIVE_CONTACT = "CurvedRailCosimContact.ssp"     # the contact-in-track form (railcosim.contact_form)
 _TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}
 
 
@@ -73,8 +74,13 @@ def _start(v):
     return str(s)
 
 
-def coupling(vehicle_md, n_wheels: int) -> list[tuple[str, str, str, str]]:
-    """(start element, start connector, end element, end connector) of the rail-vehicle coupling."""
+def coupling(vehicle_md, n_wheels: int, rail_md=None) -> list[tuple[str, str, str, str]]:
+    """(start element, start connector, end element, end connector) of the rail-vehicle coupling.
+    The contact-in-track form (a rail with inputs z_wheel[i]) is wired for a Jacobi master:
+    vehicle.z_wheel, v_wheel -> rail.z_wheel, v_wheel; rail.F_end -> vehicle.F (railcosim.contact_form)."""
+    if rail_md is not None and any(v.name == "z_wheel[1]" and v.causality == "input" for v in rail_md.modelVariables):
+        from .contact_form import connections
+        return [(c.src, c.src_var, c.dst, c.dst_var) for c in connections(n_wheels, "jacobi")]
     names = {v.name for v in vehicle_md.modelVariables}
     force = "F_mean" if "F_mean[1]" in names else "F"
     out = []
@@ -112,8 +118,8 @@ def system_structure(fmus: dict, step: float, stop_time: float, start_time: floa
     """The SystemStructure.ssd tree of the rail and vehicle FMUs (paths or model descriptions)."""
     _register_namespaces()
     mds = {k: read_model_description(str(p)) for k, p in fmus.items()}
-    n = sum(1 for v in mds["rail"].modelVariables if v.name.startswith("F[") and v.causality == "input")
-    con = coupling(mds["vehicle"], n)
+    n = sum(1 for v in mds["rail"].modelVariables if v.name.startswith(("F[", "z_wheel[")) and v.causality == "input")
+    con = coupling(mds["vehicle"], n, mds["rail"])
     root = ET.Element(f"{{{SSD}}}SystemStructureDescription", {"version": "1.0", "name": name})
     system = ET.SubElement(root, f"{{{SSD}}}System", {
         "name": "PassBy", "description": "Flexible curved rail (CurvedRailTrack) under a metro train (MetroTrain), "
@@ -161,6 +167,9 @@ def case_parameters(case: dict) -> dict:
     veh, _ = build.vehicle_parameters_from_case(case)
     if veh.get("roughness.type") == build.ROUGHNESS_TYPES["file"] and veh.get("roughness.file"):
         veh["roughness.file"] = Path(veh["roughness.file"]).name     # shipped inside the vehicle FMU
+    # the contact form's rail also takes the static loads and the contact and roughness values
+    rail.update({f"wheel.F_static[{i + 1}]": float(F) for i, F in enumerate(model.static_wheel_loads())})
+    rail.update({k: v for k, v in veh.items() if k in ("wheel.radius", "contact.tread") or k.startswith("roughness.")})
     return {"rail": rail, "vehicle": veh}
 
 
@@ -176,6 +185,9 @@ def write_ssp(fmus: dict, path: Path, case: dict | None = None, step: float | No
     sim = (case or {}).get("simulation", {})
     if step is None:
         step = float(sim.get("dt_s", 1e-4))
+        if case is not None and "z_wheel[1]" in {v.name for v in read_model_description(str(fmus["rail"])).modelVariables}:
+            from .contact_form import steps_of
+            step = steps_of(case)[1]
     if stop_time is None:
         stop_time = float(sim.get("duration_s") or 0.0)
         if not stop_time > 0 and case is not None:

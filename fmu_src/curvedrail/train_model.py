@@ -36,7 +36,7 @@ import numpy as np
 
 from . import roughness as rg
 from ._validate import ParameterError
-from .vehicle import CarParams, TrainParams, VehicleIntegrator, VehicleModel, metro_car
+from .vehicle import CarParams, ForceDrivenIntegrator, TrainParams, VehicleIntegrator, VehicleModel, metro_car
 
 
 @dataclass(frozen=True)
@@ -422,3 +422,57 @@ class TrainModel:
         self.t = float(state["t"])
         self.F_mean = np.array(state["F_mean"], float)
         self.contact_lost = np.array(state["contact_lost"], bool)
+
+
+class ForceDrivenTrain:
+    """The train without contact, driven by the contact forces: the vehicle FMU of the
+    contact-in-track form (:mod:`curvedrail.contact_track` holds the contact and the roughness).
+
+    ``params``: flat dict of FMI parameter values, as :class:`TrainModel` (the roughness and
+    contact values only place the wheels at the start: in static equilibrium on a rigid, smooth
+    rail). :meth:`step` holds the forces F (N) over the step (exact discretisation,
+    :class:`~curvedrail.vehicle.ForceDrivenIntegrator`). Outputs: ``z_wheel``, ``v_wheel`` (m,
+    m/s, positive down) and :meth:`car_accelerations`."""
+
+    def __init__(self, params: dict, n_cars: int):
+        self.params = p = validate(params)
+        self.model = VehicleModel(train_from_parameters(p, n_cars))
+        self.n_wheels, self.n_cars = self.model.n_wheels, int(n_cars)
+        self.integrator = ForceDrivenIntegrator(self.model)
+        m = self.model
+        self._car_rows = np.hstack([m.carbody_dofs.reshape(-1, 2), m.bogie_dofs.reshape(-1, 4)])
+
+    def static_wheel_loads(self) -> np.ndarray:
+        return self.model.static_wheel_loads()
+
+    def step(self, h: float, F) -> None:
+        """Advance by h (s) with the contact forces F (N, one per wheel) held over the step."""
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise ParameterError(f"step size h = {h!r} is invalid: must be > 0 (finite)")
+        F = np.asarray(F, float)
+        if F.shape != (self.n_wheels,):
+            raise ParameterError(f"F has {F.size} values: must have {self.n_wheels} (one per wheel)")
+        bad = ~np.isfinite(F)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ParameterError(f"F[{i + 1}] = {float(F[i])!r} is invalid: must be a finite force in N")
+        self.integrator.step(h, F)
+
+    @property
+    def z_wheel(self) -> np.ndarray:
+        return self.integrator.z_wheel.copy()
+
+    @property
+    def v_wheel(self) -> np.ndarray:
+        return self.integrator.v_wheel.copy()
+
+    def car_accelerations(self) -> np.ndarray:
+        """Per car (rows): carbody bounce, pitch, front bogie bounce, pitch, rear bogie bounce,
+        pitch (m/s², rad/s²)."""
+        return self.integrator.accelerations()[self._car_rows]
+
+    def get_state(self) -> dict:
+        return self.integrator.get_state()
+
+    def set_state(self, state: dict) -> None:
+        self.integrator.set_state(state)

@@ -732,3 +732,82 @@ def _blocks(big, Gg1, wd, n: int, wheel_mats) -> tuple:
             WW[q, b, :len(W), :len(W)] = M[np.ix_(W, W)]
     (rows_p, nr), (whl_p, nwb), (cols_p, nc) = pad(rows, mr), pad(whl, mw), pad(cols, mc)
     return rows_p, nr, whl_p, nwb, cols_p, nc, Bb, Gb, BWb, WW
+
+
+class ForceDrivenIntegrator:
+    """M q'' + C q' + K q = f - B F of a :class:`VehicleModel` with the contact forces F (N,
+    positive pressing the rail down, so pushing the wheels up) an input held constant over each
+    step: the exact (zero-order-hold) discretisation x_{n+1} = Phi x_n + Gamma [F; 1] from
+    ``scipy.linalg.expm`` of the augmented system (Van Loan). The vehicle side of the
+    contact-in-track form (:mod:`curvedrail.contact_track`): it has no contact of its own.
+
+    Starts in static equilibrium under the static wheel loads, at the wheel positions of the
+    equilibrium on a rigid, smooth rail (z_wheel = Hertz compression): the origin of the wheel
+    coordinates does not matter to the rail, which takes the wheels' positions at the start as
+    their static ones. State: ``x`` = [q, q'] (m, rad, m/s, rad/s), ``F`` (the last input)."""
+
+    def __init__(self, model: VehicleModel):
+        self.model = m = model
+        n, wd = m.ndof, m.wheel_dofs
+        self.n, self.nw, self.wheel_dofs = n, wd.size, wd
+        q, F = m.static_equilibrium()
+        self.F_static = m.static_wheel_loads()
+        minv = 1.0 / m.mass
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -minv[:, None] * m.K
+        A[n:, n:] = -minv[:, None] * m.C
+        B = np.zeros((2 * n, self.nw + 1))           # inputs [F, 1]
+        B[n + wd, np.arange(self.nw)] = -minv[wd]
+        B[n:, self.nw] = m.f_gravity * minv
+        self._A, self._B, self._minv = A, B, minv
+        self._disc_h, self._disc = None, None
+        self.x = np.zeros(2 * n)
+        self.x[:n] = q
+        self.F = self.F_static.copy()
+        self.t = 0.0
+
+    def _discretise(self, h: float):
+        if h != self._disc_h:
+            n2, m = 2 * self.n, self.nw + 1
+            Ma = np.zeros((n2 + m, n2 + m))
+            Ma[:n2, :n2] = self._A * h
+            Ma[:n2, n2:] = self._B * h
+            E = scipy.linalg.expm(Ma)
+            self._disc = (np.ascontiguousarray(E[:n2, :n2]), np.ascontiguousarray(E[:n2, n2:n2 + self.nw]),
+                          E[:n2, n2 + self.nw].copy())
+            self._disc_h = h
+        return self._disc
+
+    def step(self, h: float, F) -> None:
+        """Advance by h (s) with the wheel forces F (N) held over the step."""
+        Phi, GF, g1 = self._discretise(h)
+        self.F = np.asarray(F, float)
+        x = Phi @ self.x
+        x += GF @ self.F
+        x += g1
+        self.x = x
+        self.t += h
+
+    @property
+    def z_wheel(self) -> np.ndarray:
+        return self.x[self.wheel_dofs]
+
+    @property
+    def v_wheel(self) -> np.ndarray:
+        return self.x[self.n + self.wheel_dofs]
+
+    def accelerations(self) -> np.ndarray:
+        """Accelerations of every DOF (m/s^2, rad/s^2) at the current state and force."""
+        q, v = self.x[:self.n], self.x[self.n:]
+        r = self.model.f_gravity - self.model.C @ v - self.model.K @ q
+        r[self.wheel_dofs] -= self.F
+        return r * self._minv
+
+    def get_state(self) -> dict:
+        return {"x": self.x.copy(), "F": self.F.copy(), "t": self.t}
+
+    def set_state(self, state: dict) -> None:
+        self.x = np.array(state["x"], float)
+        self.F = np.array(state["F"], float)
+        self.t = float(state["t"])

@@ -1,0 +1,152 @@
+"""The contact-in-track coupling form: the rail FMU holds the Hertz contact and the roughness.
+
+FMUs (``build.build_contact_fmus``): ``CurvedRailTrackContact`` (inputs z_wheel[i], v_wheel[i];
+outputs F[i] mean over the step, F_end[i], u[i], v[i], contact_lost[i], obs.*) and
+``MetroTrainContact`` (input F[i]; outputs z_wheel[i], v_wheel[i], car accelerations). Plain
+fixed-step algorithms, no interface variables:
+
+- ``jacobi``: both FMUs take the other's outputs at t and step; the vehicle takes the rail's
+  ``F_end`` (the force at t: half a step of lag, against a whole step for the mean of the step
+  before), the rail the wheels' z, v at t;
+- ``gauss-seidel``: the rail steps first on the wheels' z, v at t, then the vehicle with the
+  rail's mean force ``F`` over the same step (the impulse the rail received: momentum is exchanged
+  exactly).
+
+The communication step is ``[coupling] step_s`` (default: the rail's internal step
+``simulation.dt_s``), a whole number of internal steps; a step shorter than dt_s becomes the
+internal step too.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+from . import build, cases
+from .fmi import Slave
+from .master import Connection, Master, Recorder
+from .results import write_csv, write_metadata
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
+FILES = {"rail": "CurvedRailTrackContact.fmu", "vehicle": "MetroTrainContact.fmu"}
+
+
+def connections(n: int, algorithm: str) -> list[Connection]:
+    """The wiring of the contact form (see the module docstring)."""
+    force = "F_end" if algorithm == "jacobi" else "F"
+    con = []
+    for i in range(1, n + 1):
+        con += [Connection("vehicle", f"z_wheel[{i}]", "rail", f"z_wheel[{i}]"),
+                Connection("vehicle", f"v_wheel[{i}]", "rail", f"v_wheel[{i}]"),
+                Connection("rail", f"{force}[{i}]", "vehicle", f"F[{i}]")]
+    return con
+
+
+def steps_of(case: dict, step: float | None = None) -> tuple[float, float]:
+    """(internal step, communication step) in s, both on the rail's lattice (see simulate.lattice_step)."""
+    from .simulate import lattice_step
+
+    sim, cpl = case.get("simulation", {}), case.get("coupling", {})
+    dt = float(sim.get("dt_s", 1e-4))
+    h = float(step if step is not None else cpl.get("step_s", dt))
+    for name, x in (("simulation.dt_s", dt), ("coupling.step_s", h)):
+        if not (math.isfinite(x) and x > 0):
+            raise cases.ParameterError(f"{name} = {x!r} is invalid: must be > 0 (finite, s)")
+    dt = lattice_step(case, min(dt, h))
+    K = max(1, round(h / dt))
+    return dt, K * dt
+
+
+def ensure_contact_fmus(case: dict, fmu_dir: Path) -> dict[str, Path]:
+    """The case's contact-form FMUs in fmu_dir, built unless a build of the same case is there."""
+    from .simulate import _stamp
+
+    fmu_dir = Path(fmu_dir)
+    stamp_file = fmu_dir / "build-stamp-contact.txt"
+    paths = {k: fmu_dir / f for k, f in FILES.items()}
+    stamp = _stamp(case, ("CurvedRailTrackContact", "MetroTrainContact"))
+    if stamp_file.exists() and stamp_file.read_text().strip() == stamp and all(p.exists() for p in paths.values()):
+        return paths
+    built = build.build_contact_fmus(case, fmu_dir)
+    stamp_file.write_text(stamp)
+    return {k: Path(v) for k, v in built.items()}
+
+
+def master_for(rail: Slave, vehicle: Slave, algorithm: str, h: float) -> Master:
+    """A plain fixed-step master of the pair (the vehicle's F start values are the static loads and
+    the rail starts preloaded with them, so either may leave initialisation first)."""
+    if algorithm not in ALGORITHMS:
+        raise cases.ParameterError(f"simulation.algorithm = {algorithm!r} is invalid with coupling.form = 'contact': "
+                                   f"must be one of {list(ALGORITHMS)}")
+    n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
+    return Master({"rail": rail, "vehicle": vehicle}, connections(n, algorithm), order=["rail", "vehicle"],
+                  init_order=["vehicle", "rail"], algorithm=algorithm, step=h)
+
+
+def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = None, step: float | None = None,
+                           duration: float | None = None, record_every: int | None = None, progress: bool = True,
+                           fmu_dir: Path | None = None):
+    """``curvedrail simulate`` of the contact form: results, spectra and plots as the force form's."""
+    from .simulate import SimulationResult, _columns, default_duration, summarize, wall_split
+
+    sim = case.get("simulation", {})
+    asked = algorithm
+    algorithm = algorithm or sim.get("algorithm", "jacobi")
+    note = None
+    if algorithm not in ALGORITHMS and asked is None:      # e.g. the metro case's 'pipelined'
+        note = f"the case's algorithm {algorithm!r} is for the force form: ran 'jacobi' (coupling.form = 'contact')"
+        algorithm = "jacobi"
+    if algorithm not in ALGORITHMS:
+        raise cases.ParameterError(f"algorithm = {algorithm!r} is invalid with coupling.form = 'contact': must be one "
+                                   f"of {list(ALGORITHMS)}")
+    dt, h = steps_of(case, step)
+    case = json.loads(json.dumps(case))
+    case.setdefault("simulation", {})["dt_s"] = dt
+    case["simulation"]["substeps"] = 0
+    case.setdefault("coupling", {})["step_s"] = h
+    T = float(duration or sim.get("duration_s") or 0.0) or default_duration(case)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = ensure_contact_fmus(case, Path(fmu_dir) if fmu_dir else out_dir / "fmus")
+    unpacked = out_dir / "fmus" / "unpacked"
+    rail = Slave.load("rail", paths["rail"], str(unpacked / "rail_contact"))
+    vehicle = Slave.load("vehicle", paths["vehicle"], str(unpacked / "vehicle_contact"))
+    master = master_for(rail, vehicle, algorithm, h)
+    n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
+    every = int(record_every or sim.get("record_every", 1))
+    rec = ([("rail", f"u[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
+           + [("rail", "obs.u"), ("rail", "obs.v"), ("rail", "obs.a")]
+           + [("rail", f"contact_lost[{i}]") for i in range(1, n + 1)]
+           + [("vehicle", name) for name in vehicle.vrs if name.startswith("car[")
+              and vehicle.variables[name].causality == "output"])
+    recorder = Recorder(rec, every)
+    t0 = time.perf_counter()
+    report = master.run(T, recorder, progress=progress)
+    wall = time.perf_counter() - t0
+    cols = _columns(recorder.result())
+    write_csv(out_dir / "results.csv", cols)
+    (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
+                                                 for line in master.slaves[name].log))
+    summary = summarize(cols, case, h * every)
+    if note:
+        summary["algorithm_note"] = note
+    summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
+                    "algorithm": algorithm, "coupling_form": "contact", "step_s": h, "rail_step_s": dt,
+                    "interface_model": False, "substeps": 0, "fmu_wall_s": report.step_wall_s,
+                    "wall_split_s": wall_split(wall, report, master)})
+    bands = summary.pop("_bands")
+    if bands is not None:
+        write_csv(out_dir / "spectrum.csv", bands.columns())
+    write_metadata(out_dir / "results.json", case,
+                   {"job": "simulate", "coupling_form": "contact", "algorithm": algorithm, "step_s": h,
+                    "rail_step_s": dt, "duration_s": T, "record_every": every,
+                    "fmus": {k: str(v) for k, v in paths.items()}},
+                   summary=summary, error=report.error, failed_fmu=report.failed_fmu,
+                   failed_time_s=report.failed_time, steps=report.steps)
+    try:
+        from .plots import plot_simulation
+        plot_simulation(out_dir, cols, summary, bands, case)
+    except Exception as exc:  # a plotting problem must not lose the results
+        summary["plot_error"] = repr(exc)
+    return SimulationResult(out_dir, cols, summary, report)

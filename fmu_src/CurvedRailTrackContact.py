@@ -1,0 +1,140 @@
+"""pythonfmu entry script of the rail FMU in the contact-in-track form (no physics here).
+
+The rail holds the wheel-rail Hertz contact and the combined roughness and solves them with the
+rail in every internal step (curvedrail.contact_track): wheel motion in, contact force out, so
+that a plain fixed-step master (Jacobi, Gauss-Seidel) stays stable.
+
+Variables (wheels i = 1..N from the front of the train; displacements positive down):
+  inputs      z_wheel[i], v_wheel[i]  displacement and velocity of wheel i at its contact point (m, m/s);
+                          within a step the wheel moves along z_wheel + v_wheel (t - t_start); the
+                          values at the first step are taken as the static positions
+  outputs     F[i]        contact force at wheel i, mean over the last step (N, pressing the rail down)
+              F_end[i]    contact force at wheel i at the end of the last step (N)
+              u[i], v[i]  rail displacement and velocity under wheel i (m, m/s)
+              contact_lost[i]  1 if wheel i was out of contact during the last step, else 0
+              obs.u, obs.v, obs.a  at the fixed observation point (m, m/s, m/s2)
+  parameters  as CurvedRailTrack (speed, track.*, rail.*, support.type, pad.*, sleeper.mass,
+              ballast.*, wheel.s0[i], obs.s, solver.*) and wheel.F_static[i] (static wheel loads,
+              N), wheel.radius, contact.tread (Zhai's Hertz constant), roughness.* (as MetroTrain)
+Defaults and the number of wheels come from CurvedRailTrackContact.json in the resources folder.
+Status: an invalid parameter makes fmi2ExitInitializationMode return fmi2Fatal (logged); a NaN/inf
+input or a step that is not a multiple of the internal step makes fmi2DoStep return fmi2Discard.
+"""
+import json
+from pathlib import Path
+
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial
+
+import curvedrail.periodic
+from curvedrail._validate import ParameterError
+from curvedrail.contact_track import CONTACT_PARAMETERS, ContactTrack, contact_defaults
+from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, metro_defaults
+from curvedrail_fmi import ModelSlave
+
+CONFIG = "CurvedRailTrackContact.json"
+curvedrail.periodic.THREADS = 1          # no worker threads inside a host's interpreter
+
+
+class CurvedRailTrackContact(ModelSlave):
+    author = "curvedrail contributors"
+    description = ("Flexible curved rail on periodic discrete supports with the wheel-rail Hertz contact and roughness "
+                   "inside: wheel displacements in, contact forces out (for any fixed-step master)")
+    version = "0.1.0"
+    STATE = ("_F", "_F_end", "_u", "_v", "_lost", "_obs")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        cfg = {}
+        if self.resources and (Path(self.resources) / CONFIG).exists():
+            cfg = json.loads((Path(self.resources) / CONFIG).read_text())
+        n = self.n = int(cfg.get("n_wheels", 4))
+        self.p = metro_defaults(n)
+        self.p.update({f"wheel.F_static[{i}]": 70e3 for i in range(1, n + 1)})
+        self.c = contact_defaults()
+        for key, value in cfg.get("parameters", {}).items():
+            (self.c if key in self.c else self.p)[key] = value
+        F0 = [float(self.p[f"wheel.F_static[{i}]"]) for i in range(1, n + 1)]
+        self._z, self._vz = [0.0] * n, [0.0] * n
+        self._F, self._F_end = list(F0), list(F0)
+        self._u, self._v, self._lost = [0.0] * n, [0.0] * n, [0.0] * n
+        self._obs = [0.0, 0.0, 0.0]
+        self.model = None
+        self._cache_dirs = [Path(self.resources) / "greens"] if self.resources else []
+        for spec in RAIL_PARAMETERS:
+            self._parameter(self.p, spec.name, spec.description, Integer if spec.integer else Real)
+        for i in range(1, n + 1):
+            self._parameter(self.p, f"wheel.s0[{i}]", f"Position of wheel {i} at t = 0 (arc length)", Real)
+        for i in range(1, n + 1):
+            self._parameter(self.p, f"wheel.F_static[{i}]", f"Static load of wheel {i} (N): the rail is preloaded "
+                                                            f"with it and the contact starts there", Real)
+        for spec in CONTACT_PARAMETERS:
+            cls = {"int": Integer, "str": String, "real": Real}[spec.kind]
+            self._parameter(self.c, spec.name, f"{spec.description} ({spec.unit})" if spec.unit else spec.description,
+                            cls)
+        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
+        for name, lst, desc in (("z_wheel", self._z, "Displacement of wheel {i} at its contact point, positive down "
+                                                     "(any origin: its value at the start is the static position)"),
+                                ("v_wheel", self._vz, "Velocity of wheel {i} at its contact point, positive down")):
+            for i in range(n):
+                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.input, variability=V.continuous,
+                                            description=desc.format(i=i + 1), getter=self._get(lst, i),
+                                            setter=self._set(lst, i)))
+        outs = (("F", self._F, "Contact force at wheel {i}, mean over the last step, positive pressing the rail down"),
+                ("F_end", self._F_end, "Contact force at wheel {i} at the end of the last step"),
+                ("u", self._u, "Rail displacement under wheel {i}, positive down"),
+                ("v", self._v, "Rail velocity under wheel {i} (mean over the last internal step), positive down"),
+                ("contact_lost", self._lost, "1 if wheel {i} was out of contact during the last step, else 0"))
+        for name, lst, desc in outs:
+            for i in range(n):
+                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=I.exact, description=desc.format(i=i + 1),
+                                            getter=self._get(lst, i)))
+        for k, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
+            self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
+                                        description=f"Rail vertical {what} at the observation point obs.s, positive down",
+                                        getter=self._get(self._obs, k)))
+
+    def _parameter(self, store, name, description, cls):
+        conv = {Integer: int, Real: float, String: str}[cls]
+
+        def getter():
+            return conv(store[name])
+
+        def setter(value):
+            store[name] = conv(value)
+
+        self.register_variable(cls(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                                   initial=Fmi2Initial.exact, description=description, getter=getter, setter=setter))
+
+    def _publish(self):
+        m = self.model
+        self._F[:] = m.F_mean.tolist()
+        self._F_end[:] = m.F.tolist()
+        self._u[:] = m.u.tolist()
+        self._v[:] = m.v.tolist()
+        self._lost[:] = m.contact_lost.astype(float).tolist()
+        self._obs[:] = list(m.obs)
+
+    # -- FMI -------------------------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            track = TrackUnderTrain(self.p, self.n, self._cache_dirs + [None])
+            F0 = [self.p[f"wheel.F_static[{i}]"] for i in range(1, self.n + 1)]
+            self.model = ContactTrack.from_parameters(track, F0, self.c, self.resources)
+        except ParameterError as exc:
+            self.log_error(f"invalid parameter: {exc}")
+            raise
+        self._publish()
+        info = self.model.track.table.info
+        self.log_info(f"rail with contact: dt = {self.model.dt:.6g} s, memory {info['memory_s']:.3g} s, "
+                      f"{info['pairs_kept']} wheel pairs, source {info.get('cache', 'computed')}")
+
+    def do_step(self, current_time, step_size):
+        try:
+            self.model.step(step_size, self._z, self._vz)
+        except (ParameterError, RuntimeError) as exc:
+            self.log_error(f"t = {current_time:.9g} s: {exc}")
+            return False
+        self._publish()
+        return True
