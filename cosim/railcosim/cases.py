@@ -5,6 +5,7 @@ TOML file. The README documents the format; the shipped files are commented exam
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from curvedrail import params as P
+from curvedrail import _validate as v
 from curvedrail._validate import ParameterError
 from curvedrail.finite import FiniteBeam
 
@@ -23,29 +25,245 @@ def shipped_cases() -> list[str]:
     return sorted(p.name[:-5] for p in (resources.files("railcosim") / "case_files").iterdir() if p.name.endswith(".toml"))
 
 
+# ----------------------------------------------------------------------------------------------
+# What a case file may hold: every table, every key, its type. Ranges are not written here:
+# they are checked by the objects the values go to (curvedrail.params, curvedrail.vehicle,
+# curvedrail.train_model, curvedrail.track_model), whose messages name the value by ``core``;
+# :func:`case_names` renames those to the case-file key. Adding a key is one line.
+# ----------------------------------------------------------------------------------------------
+NUMBER, INTEGER, STRING, BOOL, TABLE, NUMBERS = "number", "integer", "string", "boolean", "table", "list of numbers"
+
+
+@dataclass(frozen=True)
+class Key:
+    """A key of a case-file table: its name, allowed type(s), the allowed strings (a tuple, or a
+    callable returning one), whether inf is a valid number, the name the core uses for it in
+    its messages, and whether its table is walked (False: checked by its own parser)."""
+
+    name: str
+    kinds: tuple | str
+    choices: tuple | object = ()
+    core: tuple | str = ()
+    inf_ok: bool = False
+    walk: bool = True
+
+
+def _roughness_types():
+    from .build import ROUGHNESS_TYPES
+
+    return tuple(ROUGHNESS_TYPES)
+
+
+def _algorithms():
+    from .simulate import ALGORITHMS
+
+    return ALGORITHMS
+
+
+def _forms():
+    from .build import FORMS
+
+    return tuple(FORMS)
+
+
+def _mapping_keys():
+    from .simulate import DEFAULT_MAPPING
+
+    return tuple(Key(k, STRING) for k in DEFAULT_MAPPING)
+
+
+def _end_conditions():
+    from curvedrail.finite import END_CONDITIONS
+
+    return tuple(END_CONDITIONS)
+
+
+def _element(label: str) -> tuple:
+    return (Key("model", STRING, lambda: tuple(sorted(P.PAD_MODELS))),
+            Key("k_N_per_m", NUMBER, core=f"{label}.k_N_per_m"), Key("c_Ns_per_m", NUMBER, core=f"{label}.c_Ns_per_m"),
+            Key("eta_max", NUMBER, core=f"{label}.eta_max"), Key("f_peak_Hz", NUMBER, core=f"{label}.f_peak_Hz"),
+            Key("eta", NUMBER, core=f"{label}.eta"))
+
+
+#: table ("" the top level, dotted below it) -> its keys; a callable gives them when needed
+CASE_KEYS: dict = {
+    "": (Key("name", STRING), Key("description", STRING), Key("track", TABLE), Key("receptance", TABLE),
+         Key("train", TABLE), Key("roughness", TABLE), Key("observation", TABLE), Key("simulation", TABLE),
+         Key("coupling", TABLE), Key("moving_load", TABLE), Key("sweep", TABLE, walk=False)),
+    "track": (Key("kind", STRING, ("periodic", "finite")), Key("rail", (STRING, TABLE), core="track.rail"),
+              Key("spacing_m", NUMBER, core="track.spacing_m"),
+              Key("radius_m", (NUMBER, STRING), ("inf", "straight"), core="track.radius_m", inf_ok=True),
+              Key("rail_loss_factor", NUMBER, core="rail.loss_factor"),
+              Key("rail_loss_frequency_Hz", NUMBER, core="rail.loss_frequency_Hz"),
+              Key("support", TABLE), Key("length_m", NUMBER, core="beam.length_m"),
+              Key("left", STRING, _end_conditions, core="beam.left"),
+              Key("right", STRING, _end_conditions, core="beam.right")),
+    "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E_Pa"), Key("nu", NUMBER, core="rail.nu"),
+                   Key("rho_kg_per_m3", NUMBER, core="rail.rho_kg_per_m3"), Key("A_m2", NUMBER, core="rail.A_m2"),
+                   Key("I_m4", NUMBER, core="rail.I_m4"), Key("I_lat_m4", NUMBER, core="rail.I_lat_m4"),
+                   Key("J_m4", NUMBER, core="rail.J_m4"), Key("I_w_m6", NUMBER, core="rail.I_w_m6"),
+                   Key("shear_coef", NUMBER, core="rail.shear_coef"), Key("e_sc_m", NUMBER, core="rail.e_sc_m"),
+                   Key("I_p_m4", NUMBER, core="rail.I_p_m4"), Key("warping_inertia", BOOL)),
+    "track.support": (Key("type", STRING, ("direct_fixation", "double_layer")),
+                      Key("pad_width_m", NUMBER, core="support.pad_width_m"),
+                      Key("sleeper_mass_kg", NUMBER, core="support.sleeper_mass_kg"),
+                      Key("pad", TABLE), Key("ballast", TABLE)),
+    "track.support.pad": _element("pad"),
+    "track.support.ballast": _element("ballast"),
+    "receptance": (Key("f_min_Hz", NUMBER), Key("f_max_Hz", NUMBER), Key("n_frequencies", INTEGER),
+                   Key("spacing", STRING, ("log", "linear")),
+                   Key("load_position", (NUMBER, STRING), ("support", "midspan")), Key("response_offsets_m", NUMBERS)),
+    "train": (Key("cars", STRING), Key("axle_load_N", NUMBER, core="axle_load_N"),
+              Key("speed_m_per_s", NUMBER, core=("speed", "speed_m_per_s")),
+              Key("front_position_m", NUMBER, core="s_front"),
+              Key("contact_offset_m", NUMBER, core="wheel.e[1]_m")),
+    "roughness": (Key("type", STRING, _roughness_types), Key("seed", INTEGER, core="roughness.seed"),
+                  Key("scale", NUMBER, core="roughness.scale"), Key("length_m", NUMBER, core="roughness.length"),
+                  Key("dx_m", NUMBER, core="roughness.dx"), Key("fra_class", INTEGER, core="roughness.fra_class"),
+                  Key("file", STRING, core="roughness.file")),
+    "observation": (Key("position_m", NUMBER, core="obs.s_m"),),
+    "simulation": (Key("dt_s", NUMBER), Key("substeps", INTEGER, core="simulation.substeps"),
+                   Key("duration_s", NUMBER), Key("algorithm", STRING, _algorithms), Key("tol", NUMBER),
+                   Key("interface", BOOL), Key("record_every", INTEGER)),
+    "coupling": (Key("vehicle_fmu", STRING), Key("mapping", TABLE), Key("form", STRING, _forms),
+                 Key("step_s", NUMBER)),
+    "coupling.mapping": _mapping_keys,
+    "moving_load": (Key("speed_m_per_s", NUMBER, core="speed_m_per_s"), Key("load_N", NUMBER, core="load_N"),
+                    Key("receiver_m", NUMBER, core="receiver_m"), Key("load_frequency_Hz", NUMBER, core="load_frequency_Hz"),
+                    Key("t_end_s", NUMBER, core="t_end_s"), Key("window_factor", NUMBER, core="window_factor"),
+                    Key("alias_tol", NUMBER, core="alias_tol"), Key("rtol", NUMBER, core="rtol"),
+                    Key("f_max_Hz", NUMBER, core="f_max_Hz"), Key("f_cap_Hz", NUMBER, core="f_cap_Hz"),
+                    Key("ds_m", NUMBER, core="ds_m")),
+}
+
+
+def label(table: str, key: str) -> str:
+    """How a case-file key is named in messages: ``[train] speed_m_per_s`` (``name`` at the top)."""
+    return f"[{table}] {key}" if table else key
+
+
+def _keys(table: str) -> dict:
+    keys = CASE_KEYS.get(table, ())
+    return {k.name: k for k in (keys() if callable(keys) else keys)}
+
+
+def _type_ok(value, kind: str, inf_ok: bool) -> bool:
+    if kind == NUMBER:
+        return (isinstance(value, (int, float)) and not isinstance(value, bool)
+                and (math.isfinite(value) or (inf_ok and math.isinf(value))))
+    if kind == INTEGER:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind == STRING:
+        return isinstance(value, str)
+    if kind == BOOL:
+        return isinstance(value, bool)
+    if kind == TABLE:
+        return isinstance(value, dict)
+    if kind == NUMBERS:
+        return isinstance(value, list) and all(_type_ok(x, NUMBER, False) for x in value)
+    raise AssertionError(kind)
+
+
+def check_keys(case: dict, table: str = "") -> None:
+    """Every key of the case (or of one of its tables) known, of an allowed type, strings among
+    the allowed ones; tables walked recursively. ParameterError naming the first offence."""
+    known = _keys(table)
+    for name, value in case.items():
+        key = known.get(name)
+        if key is None:
+            raise ParameterError(f"{label(table, name)} = {_short(value)} is invalid: not a key of "
+                                 f"{'the case file' if not table else f'[{table}]'} (known: {', '.join(known)})")
+        kinds = (key.kinds,) if isinstance(key.kinds, str) else key.kinds
+        choices = key.choices() if callable(key.choices) else key.choices
+        if not any(_type_ok(value, k, key.inf_ok) for k in kinds):
+            want = " or ".join(("a finite number" if k == NUMBER and not key.inf_ok else
+                                "a number" if k == NUMBER else
+                                f"one of {list(choices)}" if k == STRING and choices else
+                                "a list of finite numbers" if k == NUMBERS else
+                                f"a {k}" if k != INTEGER else "an integer") for k in kinds)
+            raise ParameterError(f"{label(table, name)} = {_short(value)} is invalid: must be {want}")
+        if isinstance(value, str) and choices and value not in choices:
+            alt = [k for k in kinds if k != STRING]
+            raise ParameterError(f"{label(table, name)} = {value!r} is invalid: must be one of {list(choices)}"
+                                 + (f" or a {' or '.join(alt)}" if alt else ""))
+        if isinstance(value, dict) and key.walk:
+            check_keys(value, f"{table}.{name}" if table else name)
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+#: core name -> case-file label, from the ``core`` fields of CASE_KEYS
+def core_names(tables=None) -> dict[str, str]:
+    out = {}
+    for table, keys in CASE_KEYS.items():
+        if tables is not None and table.split(".")[0] not in tables:
+            continue
+        for k in (keys() if callable(keys) else keys):
+            for core in ((k.core,) if isinstance(k.core, str) else k.core):
+                out[core] = label(table, k.name)
+    return out
+
+
+@contextlib.contextmanager
+def case_names(*tables, extra: dict | None = None):
+    """Re-raise a core ParameterError under the case-file name of the value it names (the core
+    names it as in its own objects, e.g. ``rail.E_Pa`` -> ``[track.rail] E_Pa``), looking the
+    names up among the keys of ``tables`` (top-level table names; all if none) and ``extra``."""
+    try:
+        yield
+    except ParameterError as exc:
+        raise ParameterError(rename(str(exc), tables or None, extra)) from None
+
+
+def rename(msg: str, tables=None, extra: dict | None = None) -> str:
+    names = {**core_names(tables), **(extra or {})}
+    head = msg.split(" ", 1)
+    if head and head[0] in names:
+        return names[head[0]] + (" " + head[1] if len(head) > 1 else "")
+    return msg
+
+
+#: Keys of a case that name files: a relative path is resolved against the case file's folder.
+FILE_KEYS = (("roughness", "file"), ("coupling", "vehicle_fmu"))
+
+
 def load_case(case: str | Path) -> dict:
-    """Read a case by shipped name or path; returns the parsed TOML as a dict."""
+    """Read a case by shipped name or path; returns the parsed TOML as a dict. The paths of
+    :data:`FILE_KEYS` that are relative are resolved against the case file's folder (a shipped
+    case's: the package's case_files folder)."""
     path = Path(case)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ParameterError(f"case = {str(case)!r} is invalid: no such file")
-        text = path.read_text()
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParameterError(f"case = {str(case)!r} is invalid: cannot be read ({exc})") from None
+        folder = path.resolve().parent
     else:
         res = resources.files("railcosim") / "case_files" / f"{case}.toml"
         if not res.is_file():
             raise ParameterError(f"case = {case!r} is invalid: must be a TOML file or one of {shipped_cases()}")
         text = res.read_text()
+        folder = Path(str(res)).parent
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"case = {str(case)!r} is invalid: TOML error: {exc}") from exc
+        raise ParameterError(f"case = {str(case)!r} is invalid: TOML error: {exc}") from None
     data.setdefault("name", path.stem)
+    for table, key in FILE_KEYS:
+        t = data.get(table)
+        if isinstance(t, dict) and isinstance(t.get(key), str) and t[key] and not Path(t[key]).is_absolute():
+            t[key] = str(folder / t[key])
     return data
 
 
 def _get(table: dict, key: str, where: str):
     if key not in table:
-        raise ParameterError(f"{where}.{key} is missing from the case")
+        raise ParameterError(f"{label('' if where == 'case' else where, key)} is missing from the case file")
     return table[key]
 
 
@@ -54,7 +272,7 @@ def rail_from(spec, where="track.rail") -> P.RailSection:
     if isinstance(spec, str):
         presets = {"CHN60": P.CHN60}
         if spec not in presets:
-            raise ParameterError(f"{where} = {spec!r} is invalid: must be one of {sorted(presets)} or a table")
+            raise ParameterError(f"[track] rail = {spec!r} is invalid: must be one of {sorted(presets)} or a table")
         return presets[spec]
     g = lambda k: _get(spec, k, where)  # noqa: E731
     return P.RailSection(
@@ -65,17 +283,17 @@ def rail_from(spec, where="track.rail") -> P.RailSection:
     )
 
 
-def element_from(spec: dict, where: str, label: str = "pad"):
+def element_from(spec: dict, where: str, name: str = "pad"):
     """A resilient element: {model = kelvin|zener|hysteretic, k_N_per_m, ...}."""
     model = spec.get("model", "kelvin")
     k = _get(spec, "k_N_per_m", where)
     if model == "kelvin":
-        return P.Kelvin(k, spec.get("c_Ns_per_m", 0.0), label)
+        return P.Kelvin(k, spec.get("c_Ns_per_m", 0.0), name)
     if model == "zener":
-        return P.Zener(k, _get(spec, "eta_max", where), _get(spec, "f_peak_Hz", where), label)
+        return P.Zener(k, _get(spec, "eta_max", where), _get(spec, "f_peak_Hz", where), name)
     if model == "hysteretic":
-        return P.Hysteretic(k, _get(spec, "eta", where), label)
-    raise ParameterError(f"{where}.model = {model!r} is invalid: must be one of {sorted(P.PAD_MODELS)}")
+        return P.Hysteretic(k, _get(spec, "eta", where), name)
+    raise ParameterError(f"{label(where, 'model')} = {model!r} is invalid: must be one of {sorted(P.PAD_MODELS)}")
 
 
 def support_from(spec: dict, where="track.support"):
@@ -87,12 +305,15 @@ def support_from(spec: dict, where="track.support"):
     if kind == "double_layer":
         return P.DoubleLayer(pad, _get(spec, "sleeper_mass_kg", where),
                              element_from(_get(spec, "ballast", where), where + ".ballast", "ballast"), width)
-    raise ParameterError(f"{where}.type = {kind!r} is invalid: must be 'direct_fixation' or 'double_layer'")
+    raise ParameterError(f"{label(where, 'type')} = {kind!r} is invalid: must be 'direct_fixation' or 'double_layer'")
 
 
 def _radius(t: dict) -> float:
     r = t.get("radius_m", math.inf)
-    return math.inf if (isinstance(r, str) and r.lower() in ("inf", "straight")) else float(r)
+    r = math.inf if (isinstance(r, str) and r.lower() in ("inf", "straight")) else float(r)
+    if r == 0.0:
+        raise ParameterError("[track] radius_m = 0.0 is invalid: must be nonzero, or inf for a straight track")
+    return r
 
 
 def _damped(rail: P.RailSection, t: dict) -> P.RailSection:
@@ -111,6 +332,11 @@ def track_from(case: dict) -> P.Track:
                    spacing=_get(t, "spacing_m", "track"), radius=_radius(t))
 
 
+#: Most supports of a finite beam (length_m / spacing_m), and of its elements' count: beyond
+#: that the beam's matrices take more memory than a workstation has.
+MAX_BEAM_SUPPORTS = 100_000
+
+
 def beam_from(case: dict, f_max_Hz: float = 5000.0) -> FiniteBeam:
     """The finite beam of a case (track.kind = 'finite'), with optional periodic supports."""
     t = _get(case, "track", "case")
@@ -119,8 +345,12 @@ def beam_from(case: dict, f_max_Hz: float = 5000.0) -> FiniteBeam:
     support, positions = None, ()
     if "support" in t:
         support = support_from(t["support"])
-        d = _get(t, "spacing_m", "track")
-        positions = np.arange(0.0, _get(t, "length_m", "track") + 1e-9, d)
+        d = P.Track(P.CHN60, support, _get(t, "spacing_m", "track")).spacing        # checked as for a track
+        L = _get(t, "length_m", "track")
+        if L / d > MAX_BEAM_SUPPORTS:
+            raise ParameterError(f"[track] length_m = {L!r} is invalid: must be <= {MAX_BEAM_SUPPORTS} "
+                                 f"supports of spacing_m = {d:g} m")
+        positions = np.arange(0.0, L + 1e-9, d)
     return FiniteBeam(_damped(rail_from(_get(t, "rail", "track")), t), _get(t, "length_m", "track"), kappa,
                       t.get("left", "fork"), t.get("right", "fork"), support, positions, f_max_Hz)
 
@@ -128,7 +358,7 @@ def beam_from(case: dict, f_max_Hz: float = 5000.0) -> FiniteBeam:
 def track_kind(case: dict) -> str:
     kind = case.get("track", {}).get("kind", "periodic")
     if kind not in ("periodic", "finite"):
-        raise ParameterError(f"track.kind = {kind!r} is invalid: must be 'periodic' or 'finite'")
+        raise ParameterError(f"[track] kind = {kind!r} is invalid: must be 'periodic' or 'finite'")
     return kind
 
 
@@ -141,24 +371,38 @@ class ReceptanceSettings:
     response_positions_m: np.ndarray
 
 
+#: Limits of a receptance study: the beam models hold to a few kHz, and a finite beam's element
+#: count grows with the highest frequency; more frequencies or offsets only cost time and memory.
+MAX_FREQUENCY_HZ = 20_000.0
+MAX_FREQUENCIES = 100_000
+MAX_OFFSETS = 1000
+
+
 def receptance_settings(case: dict, f_min=None, f_max=None, n=None, load_position=None,
                         response_offsets=None, spacing=None) -> ReceptanceSettings:
-    """Settings from the case's [receptance] table, overridden by explicit arguments."""
+    """Settings from the case's [receptance] table, overridden by explicit arguments (named in
+    messages by their command-line flags)."""
     r = dict(case.get("receptance", {}))
-    f_min = float(f_min if f_min is not None else r.get("f_min_Hz", 1.0))
-    f_max = float(f_max if f_max is not None else r.get("f_max_Hz", 5000.0))
-    n = int(n if n is not None else r.get("n_frequencies", 400))
+
+    def pick(flag, value, key, default):
+        if value is not None:
+            return flag, value
+        return label("receptance", key), r.get(key, default)
+
+    name_lo, f_min = pick("--f-min", f_min, "f_min_Hz", 1.0)
+    name_hi, f_max = pick("--f-max", f_max, "f_max_Hz", 5000.0)
+    name_n, n = pick("--n", n, "n_frequencies", 400)
     spacing = spacing or r.get("spacing", "log")
-    if not (math.isfinite(f_min) and f_min > 0):
-        raise ParameterError(f"f_min_Hz = {f_min!r} is invalid: must be > 0 (finite)")
-    if not (math.isfinite(f_max) and f_max > f_min):
-        raise ParameterError(f"f_max_Hz = {f_max!r} is invalid: must be > f_min_Hz = {f_min:g}")
-    if n < 2:
-        raise ParameterError(f"n_frequencies = {n!r} is invalid: must be >= 2")
+    f_min = v.in_range(name_lo, f_min, 0.0, MAX_FREQUENCY_HZ, lo_open=True)
+    f_max = v.in_range(name_hi, f_max, 0.0, MAX_FREQUENCY_HZ, lo_open=True)
+    if not f_max > f_min:
+        raise ParameterError(f"{name_hi} = {f_max!r} is invalid: must be > {name_lo} = {f_min:g}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= MAX_FREQUENCIES:
+        raise ParameterError(f"{name_n} = {n!r} is invalid: must be an integer in [2, {MAX_FREQUENCIES}]")
     if spacing not in ("log", "linear"):
-        raise ParameterError(f"spacing = {spacing!r} is invalid: must be 'log' or 'linear'")
+        raise ParameterError(f"[receptance] spacing = {spacing!r} is invalid: must be 'log' or 'linear'")
     f = np.geomspace(f_min, f_max, n) if spacing == "log" else np.linspace(f_min, f_max, n)
-    pos = load_position if load_position is not None else r.get("load_position", "support")
+    name_pos, pos = pick("--load-position", load_position, "load_position", "support")
     kind = track_kind(case)
     if kind == "periodic":
         d = _get(case["track"], "spacing_m", "track")
@@ -170,12 +414,27 @@ def receptance_settings(case: dict, f_min=None, f_max=None, n=None, load_positio
         xi = named[pos]
     else:
         try:
-            xi = float(pos)
-        except (TypeError, ValueError):
-            raise ParameterError(f"load_position = {pos!r} is invalid: must be 'support', 'midspan' or a distance in m") from None
-    offs = response_offsets if response_offsets is not None else r.get("response_offsets_m", [0.0])
-    x = xi + np.asarray(offs, dtype=float)
+            xi = v.finite(name_pos, pos)
+        except ParameterError:
+            raise ParameterError(f"{name_pos} = {pos!r} is invalid: must be 'support', 'midspan' or a finite "
+                                 f"distance in m") from None
+    name_off, offs = pick("--response-offsets", response_offsets, "response_offsets_m", [0.0])
+    offs = list(offs) if isinstance(offs, (list, tuple, np.ndarray)) else [offs]
+    if not 1 <= len(offs) <= MAX_OFFSETS:
+        raise ParameterError(f"{name_off} = {_short(offs)} is invalid: must hold 1 to {MAX_OFFSETS} offsets in m")
+    x = xi + v.finite_array(name_off, [v.finite(name_off, o) for o in offs])
+    if kind == "finite":      # positions on the beam
+        v.in_range(name_pos, xi, 0.0, L)
+        for xj, o in zip(x, offs):
+            if not 0.0 <= xj <= L:
+                raise ParameterError(f"{name_off} = {o!r} is invalid here: the response position "
+                                     f"{name_pos} + offset = {xj:g} m must be in [0, {L:g}] (the beam)")
     return ReceptanceSettings(f, xi, x)
+
+
+#: Most cars of a train (4 wheels each): the rail's Green's functions grow with the square of the
+#: number of wheels.
+MAX_CARS = 20
 
 
 def train_from(case: dict):
@@ -183,9 +442,105 @@ def train_from(case: dict):
     from curvedrail.vehicle import metro_train
 
     tr = case.get("train", {})
-    return metro_train(str(tr.get("cars", "TMTMMT")), float(tr.get("axle_load_N", 140e3)))
+    cars = tr.get("cars", "TMTMMT")
+    if not (isinstance(cars, str) and 1 <= len(cars) <= MAX_CARS and set(cars) <= set("TM")):
+        raise ParameterError(f"[train] cars = {_short(cars)} is invalid: must be 1 to {MAX_CARS} car kinds from the "
+                             f"front, T (trailer) or M (motor), e.g. 'TMTMMT'")
+    with case_names("train"):
+        return metro_train(cars, float(tr.get("axle_load_N", 140e3)))
 
 
 def front_position(case: dict) -> float:
     """Arc length (m) of the front wheel at t = 0."""
     return float(case.get("train", {}).get("front_position_m", -12.0))
+
+
+# ----------------------------------------------------------------------------------------------
+# Checking a whole case before a job starts
+# ----------------------------------------------------------------------------------------------
+JOBS = ("receptance", "moving-load", "build-fmus", "simulate", "sweep")
+
+
+def check_track(case: dict):
+    """The case's track (periodic) or beam (finite), built as the jobs build it: the ranges are
+    those of curvedrail.params and curvedrail.finite, named by the case-file keys."""
+    if "track" not in case:
+        raise ParameterError("[track] is missing from the case file: every case describes a track")
+    with case_names("track"):
+        return track_from(case) if track_kind(case) == "periodic" else beam_from(case)
+
+
+def check_fmu_inputs(case: dict) -> None:
+    """What the FMU build takes from the case, checked by the FMUs' own parameter checks
+    (curvedrail.track_model, curvedrail.train_model), cheaply: no Green's function is computed.
+    The roughness file must exist and hold the CSV columns."""
+    from curvedrail import train_model
+    from curvedrail import track_model
+    from curvedrail.vehicle import VehicleModel
+
+    from . import build
+
+    if track_kind(case) != "periodic":
+        raise ParameterError("[track] kind = 'finite' is invalid for the FMUs: must be 'periodic' "
+                             "(a finite beam has receptance and moving-load jobs only)")
+    check_track(case)
+    model = VehicleModel(train_from(case))
+    with case_names("train", "observation", "simulation", "roughness"):
+        s0 = model.wheel_positions(front_position(case))
+        p = build.rail_parameters_from_case(case, s0)
+        track_model.track_from_parameters(p)
+        v.positive("speed_m_per_s", p["speed"])
+        track_model.wheel_positions_from(p, len(s0))
+        track_model.wheel_offsets_from(p, len(s0))
+        v.finite("obs.s_m", p["obs.s"])
+        veh, n_cars = build.vehicle_parameters_from_case(case)
+        file = veh.get("roughness.file", "")
+        params = train_model.validate(veh)
+        train_model.train_from_parameters(params, n_cars)
+    rough = case.get("roughness", {})
+    if params["roughness.type"] in (1, 2, 3) and params["roughness.scale"] != 0.0:
+        L, dx = params["roughness.length"], params["roughness.dx"]
+        if not 4 * dx <= L <= MAX_ROUGHNESS_SAMPLES * dx:
+            raise ParameterError(f"[roughness] length_m = {L!r} is invalid: must be in [4, {MAX_ROUGHNESS_SAMPLES:g}] "
+                                 f"times [roughness] dx_m = {dx!r}")
+    if rough.get("type") == "file":
+        check_roughness_file(file)
+
+
+#: Most samples of a random roughness profile (length_m / dx_m): 10 km at 1 mm.
+MAX_ROUGHNESS_SAMPLES = 1e7
+
+
+def check_roughness_file(name: str) -> None:
+    """A roughness CSV (position_m, roughness_m) that exists and reads (relative paths are
+    already resolved against the case file's folder by load_case)."""
+    from curvedrail.roughness import RoughnessProfile
+
+    if not name:
+        raise ParameterError("[roughness] file is missing from the case file: type = 'file' needs a CSV file "
+                             "with columns position_m, roughness_m")
+    path = Path(name)
+    if not path.is_file():
+        raise ParameterError(f"[roughness] file = {name!r} is invalid: no such file (a relative path is taken "
+                             f"from the case file's folder)")
+    try:
+        RoughnessProfile.from_csv(path, outside="zero")
+    except (ParameterError, ValueError, KeyError, TypeError, OSError, UnicodeDecodeError) as exc:
+        why = str(exc).replace("\n", " ")
+        raise ParameterError(f"[roughness] file = {name!r} is invalid: must be a CSV with columns position_m, "
+                             f"roughness_m of finite numbers, positions increasing ({why})") from None
+
+
+def positive(name: str, value) -> float:
+    """A finite number > 0; the message states the whole rule (also for NaN or a string)."""
+    try:
+        return v.positive(name, value)
+    except ParameterError:
+        raise ParameterError(f"{name} = {_short(value)} is invalid: must be a finite number > 0") from None
+
+
+def finite(name: str, value) -> float:
+    try:
+        return v.finite(name, value)
+    except ParameterError:
+        raise ParameterError(f"{name} = {_short(value)} is invalid: must be a finite number") from None

@@ -59,6 +59,52 @@ def _setting(explicit, table: dict, key: str):
     return table[key]
 
 
+#: Limits of the job's settings that bound its cost (frequencies, influence-line nodes).
+MAX_FREQUENCIES = 1_000_000
+MAX_NODES = 100_000
+
+
+def check_moving_load_finite(case: dict, speed_m_per_s=None, load_N=None, receiver_m=None) -> None:
+    """The [moving_load] table and the flags (--speed, --load, --receiver) checked with the
+    rules of :func:`curvedrail.moving_finite.moving_load_response`, without computing anything."""
+    cases.check_keys(case)
+    beam = cases.check_track(case)
+    table = dict(case.get("moving_load", {}))
+    lab = lambda key: cases.label("moving_load", key)  # noqa: E731
+
+    def setting(flag, value, key):
+        if value is not None:
+            return flag, value
+        return lab(key), _setting(None, table, key)
+
+    name_v, V = setting("--speed", speed_m_per_s, "speed_m_per_s")
+    V = cases.positive(name_v, V)
+    name, P = setting("--load", load_N, "load_N")
+    cases.finite(name, P)
+    L = beam.length
+    name, x_r = ("--receiver", receiver_m) if receiver_m is not None else (lab("receiver_m"), table.get("receiver_m", 0.5 * L))
+    try:
+        cases.v.in_range(name, x_r, 0.0, L)
+    except ParameterError:
+        raise ParameterError(f"{name} = {x_r!r} is invalid: must be a position on the beam, in [0, {L:g}] m") from None
+    rules = {"load_frequency_Hz": (0.0, cases.MAX_FREQUENCY_HZ), "window_factor": (1.5, 100.0),
+             "alias_tol": (1e-12, 0.1), "rtol": (1e-8, 0.5), "f_max_Hz": (0.0, cases.MAX_FREQUENCY_HZ),
+             "f_cap_Hz": (0.0, cases.MAX_FREQUENCY_HZ), "t_end_s": (0.0, 100.0 * L / V), "ds_m": (L / MAX_NODES, L)}
+    for key, (lo, hi) in rules.items():
+        if key in table:
+            try:
+                cases.v.in_range(lab(key), table[key], lo, hi, lo_open=lo == 0.0 and key != "load_frequency_Hz")
+            except ParameterError:
+                opn = "(" if lo == 0.0 and key != "load_frequency_Hz" else "["
+                raise ParameterError(f"{lab(key)} = {table[key]!r} is invalid: must be in {opn}{lo:g}, {hi:g}]") from None
+    f_top = float(table.get("f_max_Hz") or table.get("f_cap_Hz", 2000.0))
+    T = float(table.get("window_factor", 4.0)) * float(table.get("t_end_s", 1.5 * L / V))
+    if f_top * T > MAX_FREQUENCIES:
+        raise ParameterError(f"{name_v} = {V!r} is invalid for this beam: the "
+                             f"window holds {f_top * T:.3g} frequencies, must be <= {MAX_FREQUENCIES:g} "
+                             f"(a faster load, a shorter t_end_s or a lower f_max_Hz)")
+
+
 def run_moving_load_finite(case: dict | str | Path, out_csv: Path, plot: Path | None = None, speed_m_per_s=None,
                            load_N=None, receiver_m=None, **options) -> MovingFiniteResult:
     """Moving load across the case's finite beam; writes the CSV, a JSON beside it and the PNG.

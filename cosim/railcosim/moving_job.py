@@ -41,6 +41,47 @@ class MovingPeriodicResult:
         ])
 
 
+#: Most frequencies of the periodic job's window (its cost and memory grow with them; a very low
+#: speed makes the window long).
+MAX_FREQUENCIES = 2_000_000
+
+
+def check_moving_load(case: dict, speed_m_per_s=None, load_N=None, receiver_m=None, train: bool = False,
+                      f_max_Hz=None) -> None:
+    """Every input of :func:`run_moving_load` checked without computing the response (flags named
+    --speed, --load, --receiver, --f-max); ParameterError naming the first bad one."""
+    cases.check_keys(case)
+    track = cases.check_track(case)
+    if cases.track_kind(case) == "finite":
+        from .moving_finite_job import check_moving_load_finite
+
+        if train or f_max_Hz is not None:
+            raise cases.ParameterError(f"{'--train' if train else '--f-max'} is invalid for a finite beam "
+                                       f"([track] kind = 'finite'): a periodic track's option")
+        return check_moving_load_finite(case, speed_m_per_s, load_N, receiver_m)
+    from curvedrail import moving
+    from curvedrail.vehicle import VehicleModel
+
+    tr, obs = case.get("train", {}), case.get("observation", {})
+    V = cases.positive("--speed", speed_m_per_s) if speed_m_per_s is not None else \
+        cases.positive(cases.label("train", "speed_m_per_s"), tr.get("speed_m_per_s", 50 / 3.6))
+    if receiver_m is not None:
+        cases.finite("--receiver", receiver_m)
+    if load_N is not None:
+        cases.finite("--load", load_N)
+    model = VehicleModel(cases.train_from(case))
+    if f_max_Hz is not None:
+        f_max = cases.v.in_range("--f-max", cases.positive("--f-max", f_max_Hz), 0.0, cases.MAX_FREQUENCY_HZ)
+    else:
+        f_max = min(5000.0, max(50.0 * V / track.spacing, 200.0))     # moving_load_response's default
+    offs = model.wheel_offsets_m if train else [0.0]
+    T = 1.5 * (2.0 * moving._decay_length(track, 0.5) + max(offs) - min(min(offs), 0.0)) / V
+    if f_max * T > MAX_FREQUENCIES:
+        name = "--speed" if speed_m_per_s is not None else cases.label("train", "speed_m_per_s")
+        raise cases.ParameterError(f"{name} = {V!r} is invalid for moving-load: must be >= {V * f_max * T / MAX_FREQUENCIES:.3g} "
+                                   f"m/s here (a slower load needs more than {MAX_FREQUENCIES:g} frequencies)")
+
+
 def run_moving_load(case_name, out_csv: Path, plot: Path | None = None, speed_m_per_s=None, load_N=None,
                     receiver_m=None, train: bool = False, f_max_Hz=None):
     """Moving-load job for a periodic case (finite cases go to run_moving_load_finite)."""

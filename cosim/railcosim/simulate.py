@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -301,16 +300,18 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         raise cases.ParameterError(f"simulation.algorithm = {algorithm!r} is invalid: must be one of {ALGORITHMS}")
     K, note = _resolve_substeps(case, sim, substeps, algorithm, asked,
                                 interface if interface is not None else bool(sim.get("interface", True)))
-    h_asked = float(step or sim.get("dt_s", 1e-4))
-    if not (math.isfinite(h_asked) and h_asked > 0):
-        raise cases.ParameterError(f"simulation.dt_s = {h_asked!r} is invalid: must be > 0 (finite)")
+    h_asked = cases.v.positive("step" if step is not None else "[simulation] dt_s",
+                               step if step is not None else sim.get("dt_s", 1e-4))
     h = lattice_step(case, h_asked)
     if step is not None or h != h_asked or K != sim.get("substeps", 0):   # what the FMUs are built for
         case = json.loads(json.dumps(case))
         case.setdefault("simulation", {})["dt_s"] = h
         case["simulation"]["substeps"] = K
     dt_rail, h = h, h * max(K, 1)               # the rail's internal step, the communication step
-    T = float(duration or sim.get("duration_s") or 0.0) or default_duration(case)
+    if duration is not None:
+        T = cases.v.positive("duration", duration)
+    else:
+        T = cases.v.nonnegative("[simulation] duration_s", sim.get("duration_s", 0.0)) or default_duration(case)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = ensure_fmus(case, Path(fmu_dir) if fmu_dir else out_dir / "fmus")
@@ -468,3 +469,124 @@ def summarize(cols: dict, case: dict, dt: float) -> dict:
         out.update({"F_peak_N": float("nan"), "F_min_N": float("nan"), "F_dyn_rms_N": float("nan"),
                     "contact_lost_samples": 0})
     return out
+
+
+# ----------------------------------------------------------------------------------------------
+# The input of a run, checked before anything is built or written
+# ----------------------------------------------------------------------------------------------
+#: Most communication steps of one run, and fewest recorded samples (the summary's spectra and
+#: pass-by figures need some; run_simulation itself takes any duration).
+MAX_STEPS = 10_000_000
+MIN_SAMPLES = 16
+
+
+def _source(flag: str, value, key: str, sim: dict, default):
+    """(name for messages, value): the flag if given, else the case's [simulation] key."""
+    if value is not None:
+        return flag, value
+    return cases.label("simulation", key), sim.get(key, default)
+
+
+def check_simulation(case: dict, algorithm=None, step=None, duration=None, substeps=None, record_every=None,
+                     flags: dict | None = None, form: str | None = None) -> dict:
+    """Every input of :func:`run_simulation` for ``case`` and the command-line overrides, checked
+    without building or computing anything; ParameterError naming the first bad one (flags by
+    their names, ``flags`` maps the arguments to them). Returns the resolved settings."""
+    from curvedrail import train_model
+
+    from .build import form_of, substeps_of
+
+    fl = {"algorithm": "--algorithm", "step": "--step", "duration": "--duration", "substeps": "--substeps",
+          "record_every": "--record-every", **(flags or {})}
+    cases.check_keys(case)
+    cases.check_fmu_inputs(case)
+    sim = case.get("simulation", {})
+    form = form if form is not None else form_of(case)
+    if form == "contact":
+        return _check_contact(case, algorithm, step, duration, record_every, fl)
+    name, alg = _source(fl["algorithm"], algorithm, "algorithm", sim, "gauss-seidel")
+    if alg not in ALGORITHMS:
+        raise cases.ParameterError(f"{name} = {alg!r} is invalid: must be one of {list(ALGORITHMS)}")
+    name, K = _source(fl["substeps"], substeps, "substeps", sim, 0)
+    with cases.case_names(extra={"simulation.substeps": name}):
+        K = substeps_of({"simulation": {"substeps": K}})
+    use_interface = bool(sim.get("interface", True))
+    with cases.case_names(extra={"simulation.substeps": name}):
+        _resolve_substeps(case, sim, substeps, alg, algorithm, use_interface)
+    # the rail's internal step becomes the vehicle's internal step (vehicle_substep_parameters):
+    # the range of the vehicle's solver.h_max applies
+    name, h_asked = _source(fl["step"], step, "dt_s", sim, 1e-4)
+    with cases.case_names(extra={"solver.h_max": name}):
+        train_model._check(train_model._SPECS["solver.h_max"], h_asked)
+        dt_rail = lattice_step(case, float(h_asked))
+        if dt_rail != h_asked:
+            train_model._check(train_model._SPECS["solver.h_max"], dt_rail)
+    # the range of the Green's functions' tolerance (curvedrail.track_model.TrackUnderTrain)
+    cases.v.in_range(cases.label("simulation", "tol"), sim.get("tol", 1e-3), 0.0, 0.1, lo_open=True)
+    h = dt_rail * max(K, 1)
+    every = _record_every(case, record_every, fl["record_every"])
+    name, T = _duration(case, duration, fl["duration"])
+    dt_rec = (dt_rail if K else h) * every
+    _check_duration(case, name, duration, T, dt_rec, h)
+    _check_coupling(case)
+    return {"algorithm": alg, "substeps": K, "step_s": h, "rail_step_s": dt_rail, "duration_s": T,
+            "record_every": every}
+
+
+def _record_every(case: dict, record_every, flag: str) -> int:
+    name, every = _source(flag, record_every, "record_every", case.get("simulation", {}), 1)
+    if isinstance(every, bool) or not isinstance(every, int) or not 1 <= every <= MAX_STEPS:
+        raise cases.ParameterError(f"{name} = {every!r} is invalid: must be an integer in [1, {MAX_STEPS}]")
+    return every
+
+
+def _duration(case: dict, duration, flag: str) -> tuple[str, float]:
+    if duration is not None:
+        return flag, cases.positive(flag, duration)
+    name = cases.label("simulation", "duration_s")
+    return name, cases.v.nonnegative(name, case.get("simulation", {}).get("duration_s", 0.0)) or default_duration(case)
+
+
+def _check_contact(case: dict, algorithm, step, duration, record_every, fl) -> dict:
+    """The contact form's settings (railcosim.contact_form): its algorithms, the communication
+    step ([coupling] step_s or --step, > 0; the internal step [simulation] dt_s)."""
+    from .contact_form import ALGORITHMS as CONTACT_ALGORITHMS, steps_of
+
+    if algorithm is not None and algorithm not in CONTACT_ALGORITHMS:
+        raise cases.ParameterError(f"{fl['algorithm']} = {algorithm!r} is invalid with [coupling] form = 'contact': "
+                                   f"must be one of {list(CONTACT_ALGORITHMS)}")
+    name = fl["step"] if step is not None else cases.label("coupling", "step_s")
+    if step is not None or "step_s" in case.get("coupling", {}):
+        cases.positive(name, step if step is not None else case["coupling"]["step_s"])
+    cases.positive(cases.label("simulation", "dt_s"), case.get("simulation", {}).get("dt_s", 1e-4))
+    dt, h = steps_of(case, step)
+    every = _record_every(case, record_every, fl["record_every"])
+    name, T = _duration(case, duration, fl["duration"])
+    _check_duration(case, name, duration, T, h * every, h)
+    _check_coupling(case)
+    return {"algorithm": algorithm or "jacobi", "substeps": 0, "step_s": h, "rail_step_s": dt, "duration_s": T,
+            "record_every": every}
+
+
+def _check_duration(case, name, duration, T, dt_rec, h):
+    sim = case.get("simulation", {})
+    if not MIN_SAMPLES * dt_rec <= T <= MAX_STEPS * h:
+        shown = T if duration is not None or sim.get("duration_s") else sim.get("duration_s", 0.0)
+        why = "" if shown == T else f" (the default: {T:.6g} s, the whole train past the observation point)"
+        raise cases.ParameterError(
+            f"{name} = {shown!r}{why} is invalid: must be in [{MIN_SAMPLES * dt_rec:.6g}, {MAX_STEPS * h:.6g}] s "
+            f"({MIN_SAMPLES} recorded samples of {dt_rec:.6g} s to {MAX_STEPS:g} steps of {h:.6g} s)")
+
+
+def _check_coupling(case):
+    coupling = case.get("coupling", {})
+    own = coupling.get("vehicle_fmu")
+    if own is not None and not Path(own).is_file():
+        raise cases.ParameterError(f"[coupling] vehicle_fmu = {own!r} is invalid: no such file (a relative path is "
+                                   f"taken from the case file's folder)")
+    for key, value in coupling.get("mapping", {}).items():
+        try:
+            value.format(i=1)
+        except (KeyError, IndexError, ValueError):
+            raise cases.ParameterError(f"[coupling.mapping] {key} = {value!r} is invalid: must be a variable name "
+                                       f"with {{i}} for the wheel number, e.g. 'F[{{i}}]', or ''") from None

@@ -52,6 +52,8 @@ from . import cases
 SECTIONS = ("track", "train", "roughness", "observation", "simulation")
 MODES = ("grid", "zip")
 RANGE_KEYS = {"start", "stop", "num", "spacing"}
+#: Most points of one sweep (every point is a co-simulation; each is checked before the first runs).
+MAX_POINTS = 1000
 #: Summary figures per point (columns of summary.csv, before the band levels).
 FIGURES = ("a_peak_m_per_s2", "a_rms_m_per_s2", "a_level_dB", "F_peak_N", "F_min_N", "F_dyn_rms_N")
 
@@ -96,10 +98,13 @@ def _values(name: str, spec) -> list:
         missing = {"start", "stop", "num"} - set(spec)
         if missing:
             raise ParameterError(f"{where} = {spec!r} is invalid: a range needs start, stop and num")
+        unknown = sorted(set(spec) - RANGE_KEYS)
+        if unknown:
+            raise ParameterError(f"{where}.{unknown[0]} is invalid: a range has start, stop, num and spacing")
         num = spec["num"]
-        if not isinstance(num, int) or num < 1:
-            raise ParameterError(f"{where}.num = {num!r} is invalid: must be an integer >= 1")
-        a, b = float(spec["start"]), float(spec["stop"])
+        if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_POINTS:
+            raise ParameterError(f"{where}.num = {num!r} is invalid: must be an integer in [1, {MAX_POINTS}]")
+        a, b = cases.finite(f"{where}.start", spec["start"]), cases.finite(f"{where}.stop", spec["stop"])
         spacing = spec.get("spacing", "linear")
         if spacing == "linear":
             vals = np.linspace(a, b, num)
@@ -111,8 +116,8 @@ def _values(name: str, spec) -> list:
             raise ParameterError(f"{where}.spacing = {spacing!r} is invalid: must be 'linear' or 'log'")
         return [float(x) for x in vals]
     vals = list(spec) if isinstance(spec, (list, tuple)) else [spec]
-    if not vals:
-        raise ParameterError(f"{where} = [] is invalid: needs at least one value")
+    if not 1 <= len(vals) <= MAX_POINTS:
+        raise ParameterError(f"{where} = {cases._short(vals)} is invalid: needs 1 to {MAX_POINTS} values")
     for x in vals:
         if not isinstance(x, (int, float, str, bool)):
             raise ParameterError(f"{where} value {x!r} is invalid: must be a number, string or boolean")
@@ -155,6 +160,9 @@ def parse_sweep(spec: dict, case: dict) -> Sweep:
         raise ParameterError("sweep.mode = 'zip' is invalid for parameters of different lengths: "
                              + ", ".join(f"{k} ({len(v)})" for k, v in params.items()))
     sweep = Sweep(params, mode)
+    n_points = math.prod(len(v) for v in params.values()) if mode == "grid" else len(next(iter(params.values()), [0]))
+    if n_points > MAX_POINTS:
+        raise ParameterError(f"sweep.parameters = {n_points} points is invalid: must be at most {MAX_POINTS} points")
     seeds = spec.get("seeds")
     if seeds is not None:
         if "roughness.seed" in params:
@@ -162,12 +170,15 @@ def parse_sweep(spec: dict, case: dict) -> Sweep:
         if str(case.get("roughness", {}).get("type", "none")) == "none":
             raise ParameterError("sweep.seeds is invalid: the case's roughness.type is 'none' (no random roughness)")
         if isinstance(seeds, int) and not isinstance(seeds, bool):
-            if seeds < 1:
-                raise ParameterError(f"sweep.seeds = {seeds!r} is invalid: must be >= 1 or a list of seeds")
+            if not 1 <= seeds * n_points <= MAX_POINTS:
+                raise ParameterError(f"sweep.seeds = {seeds!r} is invalid: must be >= 1 or a list of seeds, at most "
+                                     f"{MAX_POINTS} points with the parameters' {n_points}")
             base = int(case.get("roughness", {}).get("seed", 1))
             seeds = list(range(base, base + seeds))
-        elif not (isinstance(seeds, list) and seeds and all(isinstance(s, int) for s in seeds)):
-            raise ParameterError(f"sweep.seeds = {seeds!r} is invalid: must be a count or a list of integers")
+        elif not (isinstance(seeds, list) and seeds and all(isinstance(s, int) and not isinstance(s, bool)
+                                                            for s in seeds) and len(seeds) * n_points <= MAX_POINTS):
+            raise ParameterError(f"sweep.seeds = {cases._short(seeds)} is invalid: must be a count or a list of "
+                                 f"integers, at most {MAX_POINTS} points with the parameters' {n_points}")
         sweep = _SeededSweep(params, mode, list(seeds))
     return sweep
 
@@ -380,6 +391,49 @@ def default_workers(n_points: int) -> int:
     return max(1, min(n, n_points))
 
 
+def read_sweep(case: dict, sweep: dict | Path | None) -> dict:
+    """The [sweep] table: the case's own (``sweep`` None), a dict, or read from a TOML file."""
+    import tomllib
+
+    if sweep is None:
+        if "sweep" not in case:
+            raise ParameterError("[sweep] is missing from the case file: give a [sweep] table in the case or --sweep FILE")
+        spec = case["sweep"]
+    elif isinstance(sweep, dict):
+        spec = sweep
+    else:
+        try:
+            spec = tomllib.loads(Path(sweep).read_text())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise ParameterError(f"--sweep = {str(sweep)!r} is invalid: {str(exc).splitlines()[0]}") from None
+    if not isinstance(spec, dict):
+        raise ParameterError(f"[sweep] = {cases._short(spec)} is invalid: must be a table")
+    return spec
+
+
+def check_sweep(case: dict, sweep: dict | Path | None = None, workers: int | None = None, step=None, duration=None,
+                algorithm=None, record_every=None) -> Sweep:
+    """Everything run_sweep takes, checked before any point runs or any folder is made: the case,
+    the [sweep] table, the settings (flags --step, --duration, --algorithm, --record-every,
+    --workers) and every point's case as `simulate` checks it. Returns the Sweep."""
+    from .simulate import check_simulation
+
+    cases.check_keys(case)
+    spec = read_sweep(case, sweep)
+    sw = parse_sweep(spec, case)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ParameterError(f"--workers = {workers!r} is invalid: must be an integer >= 1")
+    base = {k: v for k, v in case.items() if k != "sweep"}
+    check_simulation(base, algorithm, step, duration, None, record_every)
+    settings = {"dt_s": step, "duration_s": duration, "algorithm": algorithm, "record_every": record_every}
+    for i, params in enumerate(sw.points()):
+        try:
+            check_simulation(point_case(case, params, settings))
+        except ParameterError as exc:
+            raise ParameterError(f"sweep point {i} {params}: {exc}") from None
+    return sw
+
+
 def run_sweep(case_name, out_dir: Path, sweep: dict | Path | None = None, workers: int | None = None,
               scheduler: str | None = None, step: float | None = None, duration: float | None = None,
               algorithm: str | None = None, record_every: int | None = None, progress: bool = True,
@@ -390,21 +444,9 @@ def run_sweep(case_name, out_dir: Path, sweep: dict | Path | None = None, worker
     ``workers``: local worker processes (1 thread each; default: the CPUs, at most the points);
     ``scheduler``: address of an existing Dask scheduler instead (``workers`` is then ignored).
     """
-    import tomllib
-
     t_start = time.perf_counter()
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else json.loads(json.dumps(case_name))
-    if sweep is None:
-        if "sweep" not in case:
-            raise ParameterError("sweep is missing: give a [sweep] table in the case or a sweep file")
-        spec = case["sweep"]
-    elif isinstance(sweep, dict):
-        spec = sweep
-    else:
-        try:
-            spec = tomllib.loads(Path(sweep).read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ParameterError(f"sweep = {str(sweep)!r} is invalid: {exc}") from exc
+    spec = read_sweep(case, sweep)
     sw = parse_sweep(spec, case)
     if workers is not None and workers < 1:
         raise ParameterError(f"workers = {workers!r} is invalid: must be >= 1")
