@@ -176,18 +176,35 @@ def check_keys(case: dict, table: str = "") -> None:
         kinds = (key.kinds,) if isinstance(key.kinds, str) else key.kinds
         choices = key.choices() if callable(key.choices) else key.choices
         if not any(_type_ok(value, k, key.inf_ok) for k in kinds):
+            rule = _spec_rule(key)
             want = " or ".join(("a finite number" if k == NUMBER and not key.inf_ok else
                                 "a number" if k == NUMBER else
                                 f"one of {list(choices)}" if k == STRING and choices else
                                 "a list of finite numbers" if k == NUMBERS else
                                 f"a {k}" if k != INTEGER else "an integer") for k in kinds)
-            raise ParameterError(f"{label(table, name)} = {_short(value)} is invalid: must be {want}")
+            raise ParameterError(f"{label(table, name)} = {_short(value)} is invalid: must be {want}{rule}")
         if isinstance(value, str) and choices and value not in choices:
             alt = [k for k in kinds if k != STRING]
             raise ParameterError(f"{label(table, name)} = {value!r} is invalid: must be one of {list(choices)}"
                                  + (f" or a {' or '.join(alt)}" if alt else ""))
         if isinstance(value, dict) and key.walk:
             check_keys(value, f"{table}.{name}" if table else name)
+
+
+def _spec_rule(key: Key) -> str:
+    """' > 0 (m/s)': the range and unit of the vehicle FMU's ParamSpec the key goes to, if any."""
+    from curvedrail.train_model import _SPECS
+
+    for core in ((key.core,) if isinstance(key.core, str) else key.core):
+        spec = _SPECS.get(core)
+        if spec is not None:
+            rule = {"pos": " > 0", "nonneg": " >= 0"}.get(spec.check[0], "")
+            if spec.check[0] == "range":
+                rule = f" in [{spec.check[1]:g}, {spec.check[2]:g}]"
+            if spec.check[0] == "choice":
+                rule = f" in {spec.check[1]}..{spec.check[2]}"
+            return rule + (f" ({spec.unit})" if spec.unit not in ("", "1") else "")
+    return ""
 
 
 def _short(value) -> str:

@@ -94,7 +94,7 @@ def plot_receptance(path: Path, f, curves: dict, title: str, unit: str) -> Path:
 
 def run_receptance(case_name, out, plot=None, f_min=None, f_max=None, n=None, load_position=None,
                    response_offsets=None, load="force", response="w") -> ReceptanceResult:
-    case = cases.load_case(case_name)
+    case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
     s = cases.receptance_settings(case, f_min, f_max, n, load_position, response_offsets)
     H = compute(case, s, load, response)
     unit = UNITS[(load, response)]
