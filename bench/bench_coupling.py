@@ -221,15 +221,104 @@ def table_md(res: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+# ----------------------------------------------------------------------------------------------
+# The contact-in-track form (railcosim.contact_form): plain Jacobi and Gauss-Seidel, no interface
+# variables. The rail keeps its internal step dt = min(h, 1e-4 s) whatever the communication step
+# h (a whole number of internal steps), so the reference is the monolithic solver at dt on the
+# same table, sampled at the communication points.
+# ----------------------------------------------------------------------------------------------
+CONTACT_ALGOS = ("jacobi", "gauss-seidel")
+
+
+def contact_cosim(case: dict, algorithm: str, h: float, fmu_root: Path, duration: float) -> dict:
+    """One co-simulation of the contact form through the project master; records F_end, F, u, obs.u."""
+    from railcosim.contact_form import ensure_contact_fmus, master_for, steps_of
+    from railcosim.fmi import Slave
+    from railcosim.master import Recorder
+    from railcosim.simulate import _stamp
+
+    case = dict(case, coupling={"form": "contact", "step_s": h})
+    dt, h = steps_of(case)
+    paths = ensure_contact_fmus(case, Path(fmu_root) / f"contact_{_stamp(case, ('CurvedRailTrackContact',))}")
+    rail, veh = Slave.load("rail", paths["rail"]), Slave.load("vehicle", paths["vehicle"])
+    n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
+    m = master_for(rail, veh, algorithm, h)
+    rec = Recorder([("rail", f"F_end[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
+                   + [("rail", f"u[{i}]") for i in range(1, n + 1)] + [("rail", "obs.u")])
+    t0 = time.perf_counter()
+    rep = m.run(duration, rec)
+    wall = time.perf_counter() - t0
+    r = rec.result()
+    return {"t": r["time_s"], "F": np.array([r[f"rail.F_end[{i}]"] for i in range(1, n + 1)]).T,
+            "F_mean": np.array([r[f"rail.F[{i}]"] for i in range(1, n + 1)]).T, "wall": wall, "error": rep.error,
+            "steps": rep.steps, "dt": dt}
+
+
+def contact_study(steps, duration: float = 0.6, t_settle: float = 0.1, fmu_root: Path | None = None,
+                  verbose: bool = True) -> dict:
+    """Coupling error of the contact form (Jacobi, Gauss-Seidel) at each communication step."""
+    fmu_root = Path(fmu_root or tempfile.mkdtemp(prefix="contact_fmus_"))
+    res = {"steps": sorted(steps), "duration_s": duration, "t_settle_s": t_settle, "cosim": {}, "mono": {}}
+    mono = {}
+    for h in sorted(steps):
+        dt = min(h, 1e-4)
+        if dt not in mono:
+            mono[dt] = monolithic(make_case(dt, duration=duration), duration)
+            if verbose:
+                print(f"monolithic dt = {dt:g}: {mono[dt]['wall']:.1f} s", flush=True)
+        ref = mono[dt]
+        case = make_case(dt, duration=duration)
+        for alg in CONTACT_ALGOS:
+            c = contact_cosim(case, alg, h, fmu_root, duration)
+            stride = int(round(h / ref["dt"]))
+            Fr = ref["F"][::stride]
+            k = min(len(c["t"]), len(Fr))
+            err = error_pct(c["t"][:k], c["F"][:k], Fr[:k], ref["F_static"], t_settle)
+            if c["error"] or len(c["t"]) < len(Fr):
+                err = math.inf
+            res["cosim"].setdefault(alg, {})[h] = {"err_pct": err, "wall_s": c["wall"], "error": c["error"]}
+            if verbose:
+                print(f"   h = {h:g} {alg:14s} err {err:9.4g} %  wall {c['wall']:6.2f} s"
+                      + (f"  STOPPED: {c['error'][:150]}" if c["error"] else ""), flush=True)
+    return res
+
+
+def contact_table_md(res: dict) -> str:
+    steps = res["steps"]
+    fmt = lambda e: "unstable/failed" if not math.isfinite(e) else f"{e:.3g}"  # noqa
+    head = ["| algorithm | " + " | ".join(f"h = {h:g} s" for h in steps) + " |", "|---|" + "---|" * len(steps)]
+    lines = [f"Contact-in-track form, one car 'T', 50 km/h, EN ISO 3095 limit roughness (seed 1), {res['duration_s']} s "
+             f"from static equilibrium, errors over t >= {res['t_settle_s']} s, all wheels, end-of-step contact force "
+             f"(rail F_end) against the monolithic solver at the rail's internal step min(h, 1e-4 s); % of the "
+             f"dynamic rms.", ""] + head
+    for alg, row in res["cosim"].items():
+        lines.append(f"| {alg} | " + " | ".join(fmt(row[h]["err_pct"]) for h in steps) + " |")
+    lines += ["", "Wall time (s):", ""] + head
+    for alg, row in res["cosim"].items():
+        lines.append(f"| {alg} | " + " | ".join(f"{row[h]['wall_s']:.2f}" for h in steps) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", default="2.5e-5,5e-5,1e-4,2e-4,5e-4,1e-3")
     ap.add_argument("--duration", type=float, default=0.6)
     ap.add_argument("--settle", type=float, default=0.1)
     ap.add_argument("--fmu-root", default=None)
-    ap.add_argument("--out", default=str(Path(__file__).with_name("coupling_table.md")))
+    ap.add_argument("--out", default=None, help="table file (default bench/coupling_table.md, "
+                                                "bench/coupling_table_contact.md with --form contact)")
+    ap.add_argument("--form", choices=("force", "contact"), default="force", help="coupling form")
     a = ap.parse_args(argv)
     steps = [float(x) for x in a.steps.split(",")]
+    if a.form == "contact":
+        res = contact_study(steps, a.duration, a.settle, a.fmu_root)
+        md = contact_table_md(res)
+        print(md)
+        out = Path(a.out or Path(__file__).with_name("coupling_table_contact.md"))
+        out.write_text("# Coupling study: the contact-in-track form\n\n" + md)
+        out.with_suffix(".json").write_text(json.dumps(res, indent=1, default=str))
+        return
+    a.out = a.out or str(Path(__file__).with_name("coupling_table.md"))
     res = study(steps, a.duration, a.settle, a.fmu_root, save=Path(a.out).with_suffix(".npz"))
     md = table_md(res)
     print(md)

@@ -1,17 +1,17 @@
 """Run the rail FMU and the vehicle FMU with plain fmpy: no railcosim, one page.
 
-    python examples/plain_fmpy.py DIR [T_END] [STEP]      (DIR from `curvedrail build-fmus CASE --out DIR`)
+    python examples/plain_fmpy.py DIR [T_END] [STEP]
+    (DIR from `curvedrail build-fmus CASE --out DIR --form contact`)
 
-Coupling (Jacobi, fixed step): at each communication point t both FMUs get their inputs from the
-other's outputs at t, then both step to t + h. Wiring by variable names: vehicle F_mean[i] (the mean
-contact force over the last step; F[i] for a vehicle FMU without it) -> rail F[i]; rail u[i], v[i]
--> vehicle u_rail[i], v_rail[i]. Initialisation: the rail leaves initialisation mode first, on the
-vehicle's start values of the forces (the static wheel loads), then the vehicle, on the rail's static
-displacement, so the train starts in equilibrium on the deflected rail.
-
-Note: Jacobi is the simplest coupling, not a stable one for this pair: a wheel on its Hertz contact
-against the rail, both seeing the other one step late, goes unstable at steps of 1e-4 s and more
-(the project's master uses Gauss-Seidel with the rail's interface model). Use it for short runs.
+The contact-in-track form: CurvedRailTrackContact.fmu holds the rail, the Hertz contact and the
+roughness; MetroTrainContact.fmu is the train without contact. Coupling: Jacobi, fixed step. At each
+communication point t both FMUs get their inputs from the other's outputs at t, then both step to
+t + h. Wiring by variable names: vehicle z_wheel[i], v_wheel[i] (wheel displacement and velocity,
+positive down) -> rail z_wheel[i], v_wheel[i]; rail F_end[i] (the contact force at t) -> vehicle F[i].
+Initialisation: both FMUs' start values are the static equilibrium (the rail is preloaded with the
+static wheel loads and takes the wheels' positions at the first step as their static ones), so
+the order does not matter; this script sets each FMU's inputs from the other's start values.
+Stable at any step up to 1e-3 s (the exchange passes through the wheelset's mass, not the Hertz spring).
 """
 from __future__ import annotations
 
@@ -31,36 +31,32 @@ def _load(path, name):
 
 
 def run(fmu_dir, t_end: float, step: float) -> dict[str, np.ndarray]:
-    """Co-simulate DIR/CurvedRailTrack.fmu and DIR/MetroTrain.fmu from 0 to t_end with step h.
-    Returns arrays: time (s), F (N, contact forces on the rail, one column per wheel), u (m, rail
-    displacement under the wheels), z_wheel (m), a_obs (m/s2, rail acceleration at the observation
-    point), rows at t = 0, h, 2h, ..."""
+    """Co-simulate DIR/CurvedRailTrackContact.fmu and DIR/MetroTrainContact.fmu from 0 to t_end with
+    step h. Returns arrays: time (s), F (N, contact force at each wheel at the end of each step, one
+    column per wheel), F_mean (N, mean over the step), u (m, rail displacement under the wheels),
+    z_wheel (m), a_obs (m/s2, rail acceleration at the observation point), rows at t = 0, h, 2h, ..."""
     fmu_dir = Path(fmu_dir)
-    rail, rv = _load(fmu_dir / "CurvedRailTrack.fmu", "rail")
-    veh, vv = _load(fmu_dir / "MetroTrain.fmu", "vehicle")
-    n = sum(1 for name in rv if name.startswith("F["))
-    force = "F_mean" if "F_mean[1]" in vv else "F"
-    F_out = [vv[f"{force}[{i}]"] for i in range(1, n + 1)]
-    F_in = [rv[f"F[{i}]"] for i in range(1, n + 1)]
-    u_out = [rv[f"u[{i}]"] for i in range(1, n + 1)]
-    v_out = [rv[f"v[{i}]"] for i in range(1, n + 1)]
-    u_in = [vv[f"u_rail[{i}]"] for i in range(1, n + 1)]
-    v_in = [vv[f"v_rail[{i}]"] for i in range(1, n + 1)]
-    z_out = [vv[f"z_wheel[{i}]"] for i in range(1, n + 1)]
+    rail, rv = _load(fmu_dir / "CurvedRailTrackContact.fmu", "rail")
+    veh, vv = _load(fmu_dir / "MetroTrainContact.fmu", "vehicle")
+    n = sum(1 for name in rv if name.startswith("z_wheel["))
+    refs = lambda names, fmt: [names[fmt.format(i)] for i in range(1, n + 1)]  # noqa: E731
+    z_out, v_out, z_in, v_in = refs(vv, "z_wheel[{}]"), refs(vv, "v_wheel[{}]"), refs(rv, "z_wheel[{}]"), refs(rv, "v_wheel[{}]")
+    F_out, F_in, Fm_out, u_out = refs(rv, "F_end[{}]"), refs(vv, "F[{}]"), refs(rv, "F[{}]"), refs(rv, "u[{}]")
     for fmu in (rail, veh):
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0, stopTime=t_end)
         fmu.enterInitializationMode()
-    rail.setReal(F_in, veh.getReal(F_out))            # static wheel loads (the vehicle's start values)
-    rail.exitInitializationMode()
-    veh.setReal(u_in, rail.getReal(u_out))            # static rail displacement under the wheels
-    veh.setReal(v_in, rail.getReal(v_out))
-    veh.exitInitializationMode()
+    rail.setReal(z_in, veh.getReal(z_out))
+    rail.setReal(v_in, veh.getReal(v_out))
+    veh.setReal(F_in, rail.getReal(F_out))
+    for fmu in (rail, veh):
+        fmu.exitInitializationMode()
 
-    rows = {"F": [], "u": [], "z_wheel": [], "a_obs": []}
+    rows = {"F": [], "F_mean": [], "u": [], "z_wheel": [], "a_obs": []}
 
     def record():
-        rows["F"].append(veh.getReal(F_out))
+        rows["F"].append(rail.getReal(F_out))
+        rows["F_mean"].append(rail.getReal(Fm_out))
         rows["u"].append(rail.getReal(u_out))
         rows["z_wheel"].append(veh.getReal(z_out))
         rows["a_obs"].append(rail.getReal([rv["obs.a"]])[0])
@@ -69,12 +65,12 @@ def run(fmu_dir, t_end: float, step: float) -> dict[str, np.ndarray]:
     record()
     t = 0.0
     for k in range(steps):
-        F, u, v = veh.getReal(F_out), rail.getReal(u_out), rail.getReal(v_out)   # everything at t ...
-        rail.setReal(F_in, F)
-        veh.setReal(u_in, u)
-        veh.setReal(v_in, v)
-        rail.doStep(currentCommunicationPoint=t, communicationStepSize=step)     # ... then both step
-        veh.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+        z, v, F = veh.getReal(z_out), veh.getReal(v_out), rail.getReal(F_out)    # everything at t ...
+        rail.setReal(z_in, z)
+        rail.setReal(v_in, v)
+        veh.setReal(F_in, F)
+        for fmu in (rail, veh):                      # ... then both step (fmpy raises on a failed step)
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
         t += step
         record()
     for fmu in (rail, veh):
@@ -87,7 +83,7 @@ def run(fmu_dir, t_end: float, step: float) -> dict[str, np.ndarray]:
 
 if __name__ == "__main__":
     d = sys.argv[1] if len(sys.argv) > 1 else "fmus"
-    T = float(sys.argv[2]) if len(sys.argv) > 2 else 0.05
+    T = float(sys.argv[2]) if len(sys.argv) > 2 else 0.5
     h = float(sys.argv[3]) if len(sys.argv) > 3 else 1e-4
     res = run(d, T, h)
     F = res["F"]

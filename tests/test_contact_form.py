@@ -1,0 +1,307 @@
+"""The contact-in-track coupling form (issue 15): CurvedRailTrackContact + MetroTrainContact.
+
+References, independent of the contact form's code:
+* the monolithic solver (curvedrail.monolithic: vehicle with its own implicit Hertz contact and
+  the rail integrated together, no FMI, no master) on the same Green's function table, vehicle and
+  roughness profile: the yardstick of every coupling error below (rms of the difference of the
+  end-of-step contact forces, all wheels, in % of the rms dynamic force, as bench/bench_coupling.py);
+* the static wheel loads from the car's statics (VehicleModel.static_wheel_loads);
+* a second FMI master, libcosim (C++, libcosimpy), that reads the SSP archive by itself;
+* plain fmpy (examples/plain_fmpy.py), which shares no code with railcosim.
+
+Case: one trailer car at 50 km/h over the metro track, EN ISO 3095 limit roughness (seed 1), the
+front wheel 2 m before the observation point: the whole car passes it (1.96 s to the last wheel
+10 m past it, 19 600 steps of 1e-4 s). Run: PYTHONPATH=fmu_src:cosim pytest tests/test_contact_form.py
+"""
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pythonfmu")
+pytest.importorskip("fmpy")
+
+from curvedrail import train_model as tm  # noqa: E402
+from curvedrail.contact_track import ContactTrack  # noqa: E402
+from curvedrail.monolithic import MonolithicSolver  # noqa: E402
+from curvedrail.track_model import TrackUnderTrain  # noqa: E402
+from curvedrail.vehicle import VehicleModel  # noqa: E402
+from railcosim import build, cases, ssp  # noqa: E402
+from railcosim.contact_form import master_for  # noqa: E402
+from railcosim.fmi import Slave  # noqa: E402
+from railcosim.master import Recorder  # noqa: E402
+from railcosim.simulate import default_duration  # noqa: E402
+
+DT = 1e-4
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plain_fmpy.py"
+
+
+def _case(roughness=None, front=-2.0, dt=DT):
+    case = cases.load_case("metro_r400")
+    case["train"].update({"cars": "T", "front_position_m": front})
+    case["roughness"] = roughness if roughness is not None else {"type": "iso3095", "seed": 1}
+    case["simulation"].update({"dt_s": dt, "duration_s": 0.0, "substeps": 0})
+    case["coupling"] = {"form": "contact"}
+    return case
+
+
+def _parts(case):
+    """(vehicle model, rail parameters, the rail FMU's table, roughness) of exactly what the FMUs are built from."""
+    model = VehicleModel(cases.train_from(case))
+    s0 = model.wheel_positions(cases.front_position(case))
+    params = build.rail_parameters_from_case(case, s0)
+    table = TrackUnderTrain(params, len(s0), cache_dirs=[None]).table
+    pv = tm.validate(build.vehicle_parameters_from_case(case)[0])
+    return model, params, table, tm.roughness_from_parameters(pv)
+
+
+def _error_pct(F, F_ref, F_static, t, t_settle=0.1):
+    sel = t >= t_settle - 1e-12
+    d = F[sel] - F_ref[sel]
+    return 100.0 * float(np.sqrt(np.mean(d ** 2)) / np.sqrt(np.mean((F_ref[sel] - F_static) ** 2)))
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The monolithic run over the whole pass-by: t (s), F (N, end of step), z (wheel, m), F_static."""
+    case = _case()
+    model, _, table, rough = _parts(case)
+    sol = MonolithicSolver(model, table, rough)
+    T = default_duration(case)
+    n = int(round(T / table.dt))
+    F0, z0 = sol.F.copy(), sol.vehicle.x[sol.vehicle.wheel_dofs].copy()
+    out = sol.run(n)
+    return {"case": case, "t": np.r_[0.0, out["t_s"]], "F": np.vstack([F0, out["F_N"]]),
+            "z": np.vstack([z0, out["z_wheel_m"]]), "F_static": sol.F_static, "T": T, "dt": table.dt}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory, reference):
+    out = tmp_path_factory.mktemp("contact_fmus")
+    paths = build.build_contact_fmus(reference["case"], out)
+    paths["ssp"] = ssp.write_ssp(paths, out / ssp.ARCHIVE_CONTACT, reference["case"])
+    paths["dir"] = out
+    return paths
+
+
+def _run_master(paths, algorithm, h, T, roughness_case=None):
+    rail, veh = Slave.load("rail", paths["rail"]), Slave.load("vehicle", paths["vehicle"])
+    n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
+    m = master_for(rail, veh, algorithm, h)
+    rec = Recorder([("rail", f"F_end[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
+                   + [("vehicle", f"z_wheel[{i}]") for i in range(1, n + 1)] + [("rail", "obs.a")])
+    rep = m.run(T, rec)
+    assert rep.error is None, rep.error
+    r = rec.result()
+    return {"t": r["time_s"], "F": np.array([r[f"rail.F_end[{i}]"] for i in range(1, n + 1)]).T,
+            "F_mean": np.array([r[f"rail.F[{i}]"] for i in range(1, n + 1)]).T,
+            "z": np.array([r[f"vehicle.z_wheel[{i}]"] for i in range(1, n + 1)]).T, "a_obs": r["rail.obs.a"]}
+
+
+def test_contact_track_on_the_monolithic_wheel_path_gives_its_forces(reference):
+    """The rail with the contact inside, driven along the monolithic run's own wheel path (z at the
+    step start, v = the step's mean velocity, so the path ends where the wheel does), solves the
+    same discretised equations as the monolithic solver's coupling (trapezoidal rail force, Hertz
+    at the step end). With the monolithic solver's rail engine (the plain convolution of the whole
+    memory) the forces must agree to the Newton tolerances (1e-15 m on the compression, 1e-12 m on
+    the rail; 1e-7 of the dynamic rms allowed); with the FMU's engine (tails fitted by
+    exponentials, 3.4e-4 of the peak kernel) within 0.2 %, far below the 1 % coupling target
+    (measured 0.115 %)."""
+    from curvedrail.greens import Convolution
+
+    case = reference["case"]
+    model, params, _, rough = _parts(case)
+    z, F_ref, n = reference["z"], reference["F"], 6000
+    for engine, bound in (("plain", 1e-5), ("exp-tail", 0.2)):
+        track = TrackUnderTrain(params, model.n_wheels, cache_dirs=[None])
+        if engine == "plain":
+            track.conv = Convolution(track.table)
+        ct = ContactTrack(track, model.G, model.static_wheel_loads(), rough)
+        F = [ct.F.copy()]
+        for k in range(n):
+            ct.step(DT, z[k], (z[k + 1] - z[k]) / DT)
+            F.append(ct.F.copy())
+        F = np.array(F)
+        assert np.allclose(F[0], reference["F_static"], rtol=1e-12)
+        err = _error_pct(F, F_ref[:n + 1], reference["F_static"], reference["t"][:n + 1])
+        print(f"contact track on the monolithic wheel path, {engine} engine: {err:.3g} % of the dynamic rms")
+        assert err < bound
+
+
+@pytest.mark.parametrize("algorithm, bound", [("gauss-seidel", 1.0), ("jacobi", 2.0)])
+def test_plain_algorithms_match_monolithic_over_the_passby(fmus, reference, algorithm, bound):
+    """Issue 15's targets at 1e-4 s over the whole one-car pass-by: Gauss-Seidel (rail first,
+    vehicle on the rail's mean force of the step) <= 1 %, Jacobi (vehicle on the rail's force at
+    t) <= 2 % of the dynamic rms. Measured (bench/coupling_table_contact.md, 0.6 s): 0.67 % and
+    1.96 %; the Jacobi figure is the half-step lag of the force the vehicle holds."""
+    res = _run_master(fmus, algorithm, DT, reference["T"])
+    assert res["F"].shape == reference["F"].shape
+    err = _error_pct(res["F"], reference["F"], reference["F_static"], reference["t"])
+    print(f"{algorithm} at 1e-4 s over {reference['T']:.2f} s: {err:.3f} % of the dynamic rms")
+    assert err <= bound
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_stable_at_a_millisecond(fmus, reference, algorithm):
+    """Stable at 1e-3 s (10 internal steps per communication step; the force form diverges there
+    with either plain algorithm): over 0.5 s of the ISO 3095 roughness the contact never opens
+    and the forces stay within the monolithic run's range widened by its dynamic amplitude
+    (accuracy at this step: bench/coupling_table_contact.md, 12 % Gauss-Seidel, 48 % Jacobi)."""
+    res = _run_master(fmus, algorithm, 1e-3, 0.5)
+    F_ref = reference["F"][: int(round(0.5 / DT)) + 1]
+    lo, hi = F_ref.min(), F_ref.max()
+    assert np.all(np.isfinite(res["F"]))
+    assert res["F"].min() > lo - (hi - lo) and res["F"].max() < hi + (hi - lo)
+    assert res["F"].min() > 0.0
+
+
+def test_smooth_rail_starts_in_static_equilibrium(tmp_path):
+    """On a smooth rail the only excitation is sleeper passing (a few hundred N): the contact
+    forces stay within 1 % of the static loads over the first 0.1 s from the very first step."""
+    case = _case(roughness={"type": "none"})
+    paths = build.build_contact_fmus(case, tmp_path)
+    res = _run_master(paths, "jacobi", DT, 0.1)
+    F_static = VehicleModel(cases.train_from(case)).static_wheel_loads()
+    assert np.allclose(res["F"][0], F_static, rtol=1e-12)
+    dev = np.abs(res["F"] / F_static - 1).max()
+    print(f"smooth rail, first 0.1 s: largest deviation {100 * dev:.3f} % of the static load")
+    assert dev < 0.01
+
+
+def _load_example():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("plain_fmpy_example", EXAMPLE)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_example_has_no_railcosim():
+    text = EXAMPLE.read_text().split('"""', 2)[2]
+    assert "railcosim" not in text and "curvedrail" not in text
+
+
+def test_plain_fmpy_example_over_the_whole_passby(fmus, reference):
+    """examples/plain_fmpy.py (plain fmpy, Jacobi, 1e-4 s) over the whole pass-by: within 2 % of
+    the monolithic reference (issue 15), and the same numbers as our master's Jacobi to round-off
+    (both call the same FMUs in the same order; 1e-9 of the force range)."""
+    res = _load_example().run(fmus["dir"], reference["T"], DT)
+    err = _error_pct(res["F"], reference["F"], reference["F_static"], reference["t"])
+    print(f"plain fmpy, Jacobi 1e-4 s, whole pass-by: {err:.3f} % of the dynamic rms")
+    assert err <= 2.0
+    ours = _run_master(fmus, "jacobi", DT, reference["T"])
+    assert np.abs(res["F"] - ours["F"]).max() <= 1e-9 * np.ptp(ours["F"])
+
+
+_LIBCOSIM = textwrap.dedent("""
+    import json, sys
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
+    log_output_level(CosimLogLevel.ERROR)
+    path, step_ns, n = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+    names = json.loads(sys.argv[4])
+    ex = CosimExecution.from_ssp_file(path, step_ns)
+    dec = lambda s: s.decode() if isinstance(s, bytes) else s
+    idx = {dec(s.name): s.index for s in ex.slave_infos()}
+    vr = {c: {dec(v.name): v.reference for v in ex.slave_variables(idx[c])} for c in idx}
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    rows = []
+    for k in range(n):
+        if not ex.step(1):
+            print("STEP FAILED", k, file=sys.stderr)
+            sys.exit(3)
+        row = []
+        for comp, vars in names:
+            row += list(obs.last_real_values(idx[comp], [vr[comp][x] for x in vars]))
+        rows.append(row)
+    print("ROWS:" + json.dumps(rows))
+    sys.stdout.flush()
+""")
+
+
+def run_libcosim(path, h, n_steps, names):
+    pytest.importorskip("libcosimpy")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    res = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(path), str(int(round(h * 1e9))), str(n_steps),
+                          json.dumps(names)], capture_output=True, text=True, env=env, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("ROWS:"))
+    return np.array(json.loads(line[5:]))
+
+
+def test_libcosim_runs_the_contact_archive_like_our_master(fmus, reference):
+    """libcosim (its own SSP reader, initialisation and fixed-step Jacobi) over 0.5 s of the
+    pass-by at 1e-4 s: its contact forces equal our master's Jacobi run of the same pair and step
+    (the same arithmetic in another process; the contact form is well conditioned, so round-off
+    does not grow: 1e-9 of the force range over the whole window) and, through them, the
+    monolithic reference within the Jacobi target (2 %)."""
+    n, T = 4, 0.5
+    steps = int(round(T / DT))
+    names = [["rail", [f"F_end[{i}]" for i in range(1, n + 1)]]]
+    got = run_libcosim(fmus["ssp"], DT, steps, names)
+    ours = _run_master(fmus, "jacobi", DT, T)
+    assert got.shape == (steps, n)
+    diff = np.abs(got - ours["F"][1:]).max() / np.ptp(ours["F"])
+    print(f"libcosim vs our master, {steps} steps: max difference {diff:.2e} of the force range")
+    assert diff <= 1e-9
+    F_ref = reference["F"][1:steps + 1]
+    err = _error_pct(got, F_ref, reference["F_static"], reference["t"][1:steps + 1])
+    assert err <= 2.0
+
+
+def test_bad_input_is_discarded_and_a_bad_parameter_is_fatal(fmus):
+    """NaN wheel input: fmi2Discard from doStep with the variable named in the log; an invalid
+    parameter: fmi2Fatal at fmi2ExitInitializationMode with the message; the host goes on
+    (a new instance runs afterwards)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave, fmi2Discard, fmi2Error, fmi2Fatal
+
+    def status_of(call, *args):
+        try:
+            call(*args)
+            return 0
+        except FMICallException as exc:
+            return exc.status
+
+    path = str(fmus["rail"])
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(path)
+
+    def make():
+        f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="rail", fmiCallLogger=None)
+        f.instantiate(loggingOn=True, callbacks=None)
+        return f
+
+    f = make()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    f.setReal([vr["z_wheel[2]"]], [float("nan")])
+    assert status_of(f.fmi2DoStep, f.component, 0.0, DT, 1) == fmi2Discard
+    f.terminate()
+    f.fmi2FreeInstance(f.component)
+
+    g = make()
+    g.setupExperiment(startTime=0.0)
+    g.enterInitializationMode()
+    g.setReal([vr["speed"]], [-1.0])
+    assert status_of(g.fmi2ExitInitializationMode, g.component) in (fmi2Error, fmi2Fatal)
+    g.fmi2FreeInstance(g.component)
+
+    h = make()                                           # the host lives: a fresh instance steps
+    h.setupExperiment(startTime=0.0)
+    h.enterInitializationMode()
+    h.exitInitializationMode()
+    assert status_of(h.fmi2DoStep, h.component, 0.0, DT, 1) == 0
+    h.terminate()
+    h.fmi2FreeInstance(h.component)
