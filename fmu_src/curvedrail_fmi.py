@@ -4,13 +4,16 @@
 escapes '%' in log messages (the C wrapper uses them as printf formats), saves and restores the
 whole model state (pythonfmu saves only registered variables by default, so the model's own
 numpy state and the lists named in ``STATE`` are added, and the state is pickled for bytes), and
-keeps the host alive when a call raises (see ``_guarded``).
+keeps the host alive when a call raises (see ``_guarded``), and releases pythonfmu's interpreter
+state before the host's exit handlers run (see ``release_pythonfmu_state_at_exit``).
 The module name is unique on purpose: every Python FMU in a process shares one interpreter.
 """
+import atexit
 import ctypes
 import functools
 import os
 import pickle
+import sys
 
 from pythonfmu import Fmi2Slave, Real
 from pythonfmu.enums import Fmi2Status
@@ -54,6 +57,74 @@ def _guarded(method):
     return call
 
 
+#: Libraries whose pythonfmu state is released at exit (real paths), with their handles.
+_RELEASE_AT_EXIT: dict = {}
+
+
+def _loaded_libraries() -> set:
+    """Real paths of the shared objects mapped into this process (Linux: /proc/self/maps)."""
+    paths = set()
+    try:
+        with open("/proc/self/maps") as maps:
+            for line in maps:
+                parts = line.split(None, 5)
+                if len(parts) == 6 and parts[5].rstrip().endswith(".so"):
+                    paths.add(parts[5].rstrip())
+    except OSError:
+        pass
+    return paths
+
+
+def release_pythonfmu_state_at_exit(resources) -> list:
+    """Have this FMU's pythonfmu binary release its interpreter state from a Python atexit handler,
+    before the C library's exit handlers run. Returns the binaries registered (real paths).
+
+    pythonfmu 0.7.0's binary keeps that state in a static ``std::shared_ptr<PyState>`` and resets
+    it again in a function marked ``__attribute__((destructor))`` (``finalizePythonInterpreter``).
+    When a process exits with the library still loaded (a host that never unloads it, or one
+    whose dlclose does not unmap it), glibc runs the C++ static destructors (``__cxa_atexit``)
+    before the libraries' destructor functions (``_dl_fini``): the shared_ptr is destroyed and its
+    control block freed first, and ``finalizePythonInterpreter`` then decrements a counter inside
+    that freed block (and calls through its vtable if the counter happened to read 1). That is a
+    4-byte write into a freed 128-byte heap chunk: harmless while the chunk sits in glibc's thread
+    cache (the write hits its key), heap corruption when it sits in the unsorted bin (the write
+    hits its ``bk`` pointer: "corrupted double-linked list" in a later free, found by scipy's
+    libgfortran exit handler). Which of the two depends on the heap's history, hence the aborts
+    in some runs only, and their link to numba (LLVM's many C++ frees at exit) and Python's hash
+    seed. valgrind: "Invalid read of size 4 ... in finalizePythonInterpreter ... 8 bytes inside a
+    block of size 128 free'd ... by __run_exit_handlers ... alloc'd by pythonfmu::createInstance".
+
+    Calling the exported ``finalizePythonInterpreter`` while the state is still alive releases it
+    properly (in a Python host its thread has already finished: nothing else happens) and leaves
+    the shared_ptr empty, so both later releases do nothing. The dlopen handle taken here also
+    keeps the library loaded until then. Only Linux binaries have the defect in this form
+    (pythonfmu ships linux64 and win64; on Windows DllMain runs before the static destructors).
+    """
+    if not sys.platform.startswith("linux") or not resources:
+        return []
+    from pathlib import Path
+    binaries = Path(resources).parent / "binaries" / "linux64"
+    try:
+        ours = {os.path.realpath(p) for p in binaries.glob("*.so")}
+    except OSError:
+        return []
+    done = []
+    for path in ours & _loaded_libraries():
+        if path in _RELEASE_AT_EXIT:
+            done.append(path)
+            continue
+        try:
+            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_NOW)   # the loaded copy, or an error
+            release = lib.finalizePythonInterpreter
+        except (OSError, AttributeError):
+            continue
+        release.restype, release.argtypes = None, []
+        _RELEASE_AT_EXIT[path] = lib
+        atexit.register(release)
+        done.append(path)
+    return done
+
+
 class ModelSlave(Fmi2Slave):
     """Base of the project's slaves: subclasses set ``self.model`` (with get_state/set_state)
     and list ``STATE``: names of list attributes (copied) and scalars saved with the state."""
@@ -76,6 +147,8 @@ class ModelSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._get_plans, self._set_plans = {}, {}
+        if os.environ.get("CURVEDRAIL_PYTHONFMU_EXIT_FIX", "1") != "0":   # 0: pythonfmu's exit as shipped (tests)
+            release_pythonfmu_state_at_exit(self.resources)
 
     def get_real(self, vrs):
         """pythonfmu's get_real without its per-variable type checks (getters looked up once)."""
