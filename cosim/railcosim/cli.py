@@ -166,7 +166,8 @@ def _add_receptance(sub):
 def _build_fmus(args) -> int:
     from .fmus import build_fmus
 
-    paths = build_fmus(args.case, args.out, ship_greens=not args.no_greens)
+    forms = None if args.form is None else (["force", "contact"] if args.form == "both" else [args.form])
+    paths = build_fmus(args.case, args.out, ship_greens=not args.no_greens, forms=forms)
     for kind, path in paths.items():
         print(f"wrote {path}")
     return 0
@@ -179,6 +180,10 @@ def _add_build_fmus(sub):
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--no-greens", action="store_true",
                    help="do not compute and ship the Green's function tables (the FMU computes them at initialisation)")
+    p.add_argument("--form", choices=("force", "contact", "both"),
+                   help="coupling form: 'force' (CurvedRailTrack, MetroTrain), 'contact' (CurvedRailTrackContact, "
+                        "MetroTrainContact: the contact in the rail FMU, for any fixed-step master) or both "
+                        "(default: the case's coupling.form)")
     p.set_defaults(func=_build_fmus, check=_check_build_fmus)
 
 
@@ -209,7 +214,8 @@ def _simulate(args) -> int:
     from .simulate import run_simulation
 
     res = run_simulation(args.case, args.out, algorithm=args.algorithm, step=args.step, duration=args.duration,
-                         record_every=args.record_every, progress=not args.no_progress, substeps=args.substeps)
+                         record_every=args.record_every, progress=not args.no_progress, substeps=args.substeps,
+                         form=args.form)
     print(res.summary_text())
     return 0 if res.report.error is None else 3
 
@@ -231,6 +237,9 @@ def _add_simulate(sub, name, help_text, with_case=True):
                                                 "substep interface model (gauss-seidel); 0: one (default: the case's)")
     p.add_argument("--duration", type=_number, help="simulated time, s (default: the whole train past the observation point)")
     p.add_argument("--record-every", type=_integer, help="record every N-th internal step (default 1)")
+    p.add_argument("--form", choices=("force", "contact"),
+                   help="coupling form (default: the case's coupling.form): 'contact' runs the rail FMU with the contact "
+                        "inside (plain jacobi or gauss-seidel; --step is then the communication step)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_simulate if with_case else _demo, check=_check_simulate, case=None)
 

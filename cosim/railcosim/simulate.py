@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cases
+from . import build as _build, cases
 from .fmi import Slave
 from .master import ALGORITHMS as _MASTER_ALGORITHMS, Connection, Master, Recorder, SubstepRecorder
 from .results import write_csv, write_metadata
@@ -53,7 +53,7 @@ class SimulationResult:
         return "\n".join(lines)
 
 
-def _stamp(case: dict) -> str:
+def _stamp(case: dict, models=("CurvedRailTrack", "MetroTrain")) -> str:
     """What a build depends on: the case's tables, the versions and the FMUs' own source files."""
     import curvedrail
 
@@ -63,7 +63,7 @@ def _stamp(case: dict) -> str:
     h = hashlib.sha256(json.dumps({k: case.get(k) for k in keys}, sort_keys=True, default=str).encode())
     h.update(json.dumps(results.versions(), sort_keys=True).encode())
     sources = sorted(Path(curvedrail.__file__).parent.glob("*.py"))
-    sources += [build.entry_script(m) for m in ("CurvedRailTrack", "MetroTrain", "curvedrail_fmi")]
+    sources += [build.entry_script(m) for m in (*models, "curvedrail_fmi")]
     for src in sources:
         h.update(src.read_bytes())
     return h.hexdigest()[:16]
@@ -99,9 +99,9 @@ def ensure_fmus(case: dict, fmu_dir: Path) -> dict[str, Path]:
     stamp = _stamp(case)
     if stamp_file.exists() and stamp_file.read_text().strip() == stamp and all(p.exists() for p in paths.values()):
         return paths
-    built = build_fmus(case, fmu_dir)
+    built = build_fmus(case, fmu_dir, forms=["force"])
     stamp_file.write_text(stamp)
-    return {k: Path(v) for k, v in built.items()}
+    return {k: Path(built[k]) for k in paths}
 
 
 def lattice_step(case: dict, h: float) -> float:
@@ -285,14 +285,20 @@ def _pipelined_substep_master(rail, vehicle, n, K, con, h, params):
 def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step: float | None = None,
                    duration: float | None = None, record_every: int | None = None, progress: bool = True,
                    fmu_dir: Path | None = None, interface: bool | None = None,
-                   rail_process: bool = True, substeps: int | None = None) -> SimulationResult:
+                   rail_process: bool = True, substeps: int | None = None, form: str | None = None) -> SimulationResult:
     """Co-simulate the case's rail and vehicle FMUs; write results, spectra and plots.
     ``step``: the rail's internal step (s, the model's time step), also the communication step
     unless ``substeps`` K > 0 (default: the case's simulation.substeps): then the communication
     step is K internal steps, coupled through the substep interface model.
     ``rail_process``: with the pipelined algorithm, run the rail FMU in a worker process (else in
-    this one, sequentially: the same numbers)."""
+    this one, sequentially: the same numbers). ``form``: 'force' or 'contact' (default: the case's
+    coupling.form; the contact form runs in railcosim.contact_form)."""
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
+    if form is not None:
+        case = {**case, "coupling": {**case.get("coupling", {}), "form": form}}
+    if _build.form_of(case) == "contact":
+        from .contact_form import run_contact_simulation
+        return run_contact_simulation(case, out_dir, algorithm, step, duration, record_every, progress, fmu_dir)
     sim = dict(case.get("simulation", {}))
     asked = algorithm
     algorithm = algorithm or sim.get("algorithm", "gauss-seidel")
