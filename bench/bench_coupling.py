@@ -154,7 +154,7 @@ def study(steps, duration: float = 0.6, t_settle: float = 0.1, fmu_root: Path | 
         if verbose:
             print(f"h = {h:g}: monolithic {mo['wall']:.1f} s, dynamic rms {dyn:.0f} N", flush=True)
         todo = [(label, alg, iface, None, mo) for label, alg, iface in algos]
-        if h > 1.0001e-4:
+        if h > 1.0001e-4 and any(iface for _, _, iface in algos):
             mo_m = monolithic(case, duration, h_max=h)
             todo.append((MATCHED, "gauss-seidel", True, h, mo_m))
         for label, alg, iface, hm, ref in todo:
@@ -308,6 +308,8 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="table file (default bench/coupling_table.md, "
                                                 "bench/coupling_table_contact.md with --form contact)")
     ap.add_argument("--form", choices=("force", "contact"), default="force", help="coupling form")
+    ap.add_argument("--plain", action="store_true", help="force form: only plain jacobi and gauss-seidel (no "
+                                                         "interface variables, no rollback)")
     a = ap.parse_args(argv)
     steps = [float(x) for x in a.steps.split(",")]
     if a.form == "contact":
@@ -319,7 +321,8 @@ def main(argv=None):
         out.with_suffix(".json").write_text(json.dumps(res, indent=1, default=str))
         return
     a.out = a.out or str(Path(__file__).with_name("coupling_table.md"))
-    res = study(steps, a.duration, a.settle, a.fmu_root, save=Path(a.out).with_suffix(".npz"))
+    res = study(steps, a.duration, a.settle, a.fmu_root, algos=ALGOS[:2] if a.plain else ALGOS,
+                save=Path(a.out).with_suffix(".npz"))
     md = table_md(res)
     print(md)
     out = Path(a.out)

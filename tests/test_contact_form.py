@@ -305,3 +305,27 @@ def test_bad_input_is_discarded_and_a_bad_parameter_is_fatal(fmus):
     assert status_of(h.fmi2DoStep, h.component, 0.0, DT, 1) == 0
     h.terminate()
     h.fmi2FreeInstance(h.component)
+
+
+def test_compiled_contact_solve_equals_the_numpy_code(reference):
+    """The contact solve through the numba kernel (curvedrail._jit_contact) against the numpy
+    code it was written from (the same iteration and arithmetic): forces equal to 1e-12 of the
+    static load over 500 steps of the rough-rail run, with the kernel shown to be loaded."""
+    from curvedrail import _jit
+
+    if _jit.kernels("_jit_contact") is None:
+        pytest.fail(f"the compiled contact kernel is not available: {_jit.reason_unavailable}")
+    case = reference["case"]
+    model, params, _, rough = _parts(case)
+    z = reference["z"]
+    out = {}
+    for use_jit in (True, False):
+        ct = ContactTrack(TrackUnderTrain(params, model.n_wheels, cache_dirs=[None]), model.G,
+                          model.static_wheel_loads(), rough)
+        ct.use_jit = use_jit
+        F = []
+        for k in range(500):
+            ct.step(DT, z[k], (z[k + 1] - z[k]) / DT)
+            F.append(ct.F.copy())
+        out[use_jit] = np.array(F)
+    assert np.abs(out[True] - out[False]).max() <= 1e-12 * reference["F_static"].max()

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import train_model
+from . import _jit, train_model
 from ._validate import ParameterError
 from .contact import contact_constant, hertz_compression
 from .track_model import TrackUnderTrain
@@ -77,7 +77,8 @@ class ContactTrack:
         track.initialize(F0)
         self.u0 = track.u.copy()
         self.delta0 = hertz_compression(F0, self.G)
-        self.r0 = self._roughness(0)
+        self._C0_cache, self._r_block = {}, None
+        self.r0 = self._roughness_next(0).copy()
         self.F = F0.copy()
         self.F_mean = F0.copy()
         self.delta = self.delta0.copy()
@@ -85,6 +86,7 @@ class ContactTrack:
         self.z0 = None                   # the wheels' displacement at the start (set by the first step)
         self.k = 0                       # internal steps taken
         self._iG15 = self.G ** -1.5
+        self._C0_cache, self._r_block = {}, None
 
     @classmethod
     def from_parameters(cls, track: TrackUnderTrain, F_static, params: dict, resources=None) -> "ContactTrack":
@@ -96,12 +98,6 @@ class ContactTrack:
         return cls(track, G, F_static, train_model.roughness_from_parameters(p, resources))
 
     # ---- helpers ---------------------------------------------------------------------
-    def _roughness(self, k: int) -> np.ndarray:
-        if self.roughness is None:
-            return np.zeros(self.n)
-        s = self.track.s0 + self.track.speed * (k * self.dt)
-        return np.asarray(self.roughness(s), float).reshape(self.n)
-
     def check_inputs(self, z, v) -> tuple[np.ndarray, np.ndarray]:
         """z, v as arrays; ParameterError naming the first non-finite value."""
         z, v = np.asarray(z, float), np.asarray(v, float)
@@ -114,15 +110,50 @@ class ContactTrack:
                 raise ParameterError(f"{name}[{i + 1}] = {float(a[i])!r} is invalid: must be finite")
         return z, v
 
-    def _solve(self, A, C0, F_prev):
-        """delta with delta = A - C0 (F_prev + F(delta)) / 2 (quasi-Newton on the own compliances)."""
-        c = np.diag(C0).copy()
-        off = C0 - np.diag(c)
-        cross = off.any()
-        base = A - 0.5 * (C0 @ F_prev)
+    def _C0(self):
+        """The lag-0 compliance matrix of the coming internal step (m/N, n x n) split into its
+        diagonal and the rest: periodic in the step (the lattice of the bay), made once per phase."""
+        conv = self.track.conv
+        phase = conv.k % conv.table.M
+        got = self._C0_cache.get(phase)
+        if got is None:
+            C0 = conv.predict()[1]
+            c = np.ascontiguousarray(np.diag(C0))
+            off = np.ascontiguousarray(C0 - np.diag(c))
+            got = self._C0_cache[phase] = (c, off, bool(off.any()))
+        return got
+
+    def _roughness_next(self, k: int) -> np.ndarray:
+        """Roughness under the wheels at internal step k (evaluated in blocks of steps ahead)."""
+        blk = self._r_block
+        if blk is None or not blk[0] <= k < blk[0] + len(blk[1]):
+            ks = k + np.arange(self.ROUGHNESS_BLOCK)
+            if self.roughness is None:
+                r = np.zeros((len(ks), self.n))
+            else:
+                s = self.track.s0[None, :] + self.track.speed * (ks[:, None] * self.dt)
+                r = np.asarray(self.roughness(s.ravel()), float).reshape(len(ks), self.n)
+            blk = self._r_block = (k, r)
+        return blk[1][k - blk[0]]
+
+    ROUGHNESS_BLOCK = 512
+    use_jit = True          # the contact solve through the compiled kernel when numba is there
+
+    def _solve(self, A, F_prev):
+        """(delta, F) with delta = A - C0 (F_prev + F(delta)) / 2 (quasi-Newton on the own
+        compliances, the lag-0 coupling between wheels in the residual)."""
+        c, off, cross = self._C0()
+        base = A - 0.5 * c * F_prev
+        if cross:
+            base -= 0.5 * (off @ F_prev)
         d = np.maximum(self.delta, 1e-12)                   # start from the last compression
         iG15 = self._iG15
         tol2 = self.newton_tol_m ** 2
+        if self.use_jit and (jit := _jit.kernels("_jit_contact")) is not None:
+            F = np.empty(self.n)
+            if jit.hertz_solve(base, c, off, cross, d, iG15, tol2, self.max_iter, F) >= 0:
+                return d, F
+            raise RuntimeError("contact iteration in the rail did not converge")
         for _ in range(self.max_iter):
             dp = np.maximum(d, 0.0)
             s = np.sqrt(dp)
@@ -149,10 +180,8 @@ class ContactTrack:
         F_prev = self.F
         zr = z - self.z0 + self.delta0 + self.u0 - self.r0            # delta = zr + v tau - u + r
         for j in range(1, K + 1):
-            u_free, C0 = conv.predict()
-            r1 = self._roughness(self.k + 1)
-            A = zr + v * (j * dt) + r1 - u_free
-            d, F = self._solve(A, C0, F_prev)
+            A = zr + v * (j * dt) + self._roughness_next(self.k + 1) - conv.free_response(1)
+            d, F = self._solve(A, F_prev)
             F_rail = 0.5 * (F_prev + F)
             tr.step(dt, F_rail)
             self.delta = d
