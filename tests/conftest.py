@@ -26,7 +26,7 @@ def _keep_fmu_libraries_loaded():
 #: the kind found in pythonfmu 0.7.0 (references released twice after a failed call, see
 #: fmu_src/curvedrail_fmi.py and test_rail_fmu.py::test_failed_calls_leave_the_host_intact)
 #: shows up in the FMU tests themselves rather than at random in the unrelated tests after them.
-FMU_MODULES = ("test_coupling.py", "test_examples.py", "test_rail_fmu.py", "test_ssp.py", "test_vehicle_fmu.py")
+FMU_MODULES = ("test_contact_form.py", "test_coupling.py", "test_rail_fmu.py", "test_ssp.py", "test_vehicle_fmu.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -160,17 +160,30 @@ def test_stable_at_a_millisecond(fmus, reference, algorithm):
     assert res["F"].min() > 0.0
 
 
-def test_smooth_rail_starts_in_static_equilibrium(tmp_path):
-    """On a smooth rail the only excitation is sleeper passing (a few hundred N): the contact
-    forces stay within 1 % of the static loads over the first 0.1 s from the very first step."""
+@pytest.fixture(scope="module")
+def smooth_fmus(tmp_path_factory):
     case = _case(roughness={"type": "none"})
-    paths = build.build_contact_fmus(case, tmp_path)
-    res = _run_master(paths, "jacobi", DT, 0.1)
-    F_static = VehicleModel(cases.train_from(case)).static_wheel_loads()
+    out = tmp_path_factory.mktemp("contact_fmus_smooth")
+    paths = build.build_contact_fmus(case, out)
+    paths["ssp"] = ssp.write_ssp(paths, out / ssp.ARCHIVE_CONTACT, case)
+    paths["F_static"] = VehicleModel(cases.train_from(case)).static_wheel_loads()
+    return paths
+
+
+def test_smooth_rail_starts_in_static_equilibrium(smooth_fmus):
+    """On a smooth rail the only excitation is sleeper passing (a few hundred N): the contact
+    forces stay within 1 % of the static loads over the first 0.1 s from the very first step,
+    in our master and in libcosim (its own initialisation: it exchanges the FMUs' start values,
+    which are the static equilibrium, in initialisation mode)."""
+    res = _run_master(smooth_fmus, "jacobi", DT, 0.1)
+    F_static = smooth_fmus["F_static"]
     assert np.allclose(res["F"][0], F_static, rtol=1e-12)
     dev = np.abs(res["F"] / F_static - 1).max()
-    print(f"smooth rail, first 0.1 s: largest deviation {100 * dev:.3f} % of the static load")
-    assert dev < 0.01
+    got = run_libcosim(smooth_fmus["ssp"], DT, 1000, [["rail", [f"F_end[{i}]" for i in range(1, 5)]]])
+    dev_lc = np.abs(got / F_static - 1).max()
+    print(f"smooth rail, first 0.1 s: largest deviation {100 * dev:.3f} % (our master), {100 * dev_lc:.3f} % "
+          f"(libcosim) of the static load")
+    assert dev < 0.01 and dev_lc < 0.01
 
 
 def _load_example():
