@@ -53,10 +53,12 @@ def exp_tail_step(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, t
 
 
 @njit(cache=True, nogil=True)
-def observer_step(x0, order, F, c, lo, hi, K, buf, h):
+def observer_step(x0, order, F, c, lo, hi, K, buf, h, xk, Jk):
     """One step of Observer: the wheels lo..hi−1 (sorted by table coordinate x0, at x0 − c this
-    step) add their Catmull–Rom blend of the kernel rows K to the future displacement ``buf``
-    (columns h .. h + mem − 1). Returns the displacement at the end of the step (column h)."""
+    step) add their Catmull–Rom blend of the kernel rows K, plus the part of every kink (table
+    coordinates xk, sorted; slope jumps Jk) that the blend misses (greens.kink_weights), to the
+    future displacement ``buf`` (columns h .. h + mem − 1). Returns the displacement at the end
+    of the step (column h)."""
     mem = K.shape[1]
     acc = np.zeros(mem)                 # the wheels' sum, added to buf once (a local array: vectorised)
     for j in range(lo, hi):
@@ -71,6 +73,16 @@ def observer_step(x0, order, F, c, lo, hi, K, buf, h):
         r0, r1, r2, r3 = K[i - 1], K[i], K[i + 1], K[i + 2]
         for m in range(mem):
             acc[m] += w0 * r0[m] + w1 * r1[m] + w2 * r2[m] + w3 * r3[m]
+        k1 = np.searchsorted(xk, i + 2.0, side="left")
+        for k in range(np.searchsorted(xk, i - 1.0, side="right"), k1):
+            a = xk[k]                    # (F/2)(|x − a| − CR[|· − a|](x)), in table units (× dr in Jk)
+            e = f * (abs(x - a) - (0.5 * ((2.0 - t) * t - 1.0) * t * abs(i - 1.0 - a)
+                                   + 0.5 * ((3.0 * t - 5.0) * t * t + 2.0) * abs(i - a)
+                                   + 0.5 * ((4.0 - 3.0 * t) * t + 1.0) * t * abs(i + 1.0 - a)
+                                   + 0.5 * (t - 1.0) * t * t * abs(i + 2.0 - a)))
+            Jrow = Jk[k]
+            for m in range(mem):
+                acc[m] += e * Jrow[m]
     for m in range(mem):
         buf[h + m] += acc[m]
     return buf[h]
@@ -229,12 +241,12 @@ def interface_after_from(F_w, free, slot_src, rows, k, Kfine, self_slot, u_end, 
 
 @njit(cache=True, nogil=True)
 def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_out, z, tail,
-                  x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, u_seq, obs_u, heads):
+                  x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, u_seq, obs_u, heads, xk, Jk):
     """TrackUnderTrain.step_sequence with K = F_w.shape[1] steps of the convolution
     (exp_tail_step) and the observer (observer_step) in one call: wheel i's force F_w[i, j] over
     step j; the convolution's steps k .. k + K − 1 (rows_all: table rows by step mod M; Y_out by
     step mod mem), the observer's steps obs_k .. (the wheels lo .. hi − 1 of its sorted table
-    coordinates x0 − c inside [2, xmax]: bisection as Observer.step). Writes u after each step
+    coordinates x0 − c inside [2, xmax]: bisection as Observer.step; kinks xk, Jk). Writes u after each step
     into u_seq (K, n) and the observer's displacement after each into obs_u (K); returns the
     heads of the exact part and of the observer's buffer in heads (2)."""
     n, K = F_w.shape
@@ -251,7 +263,7 @@ def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_
         c = dxdk * (obs_k + j + 0.5)
         lo = np.searchsorted(x0, 2.0 + c, side="left")
         hi = np.searchsorted(x0, xmax + c, side="right")
-        obs_u[j] = observer_step(x0, order, F, c, lo, hi, Kobs, obs_buf, obs_h) if hi > lo else obs_buf[obs_h]
+        obs_u[j] = observer_step(x0, order, F, c, lo, hi, Kobs, obs_buf, obs_h, xk, Jk) if hi > lo else obs_buf[obs_h]
         obs_h += 1
         if obs_h == omem:               # shift the future back to column 0
             for m in range(omem):
@@ -292,6 +304,6 @@ def warm_up():
                   np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
                   np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True,
                   np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), 0.5, 0, 7.0, np.zeros((10, 4)), np.zeros(8),
-                  0, np.zeros((2, n)), np.zeros(2), np.zeros(2, dtype=np.int64))
+                  0, np.zeros((2, n)), np.zeros(2), np.zeros(2, dtype=np.int64), np.array([5.5]), np.zeros((1, 4)))
     observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
-                  np.zeros((10, 4)), np.zeros(8), 0)
+                  np.zeros((10, 4)), np.zeros(8), 0, np.array([5.5]), np.zeros((1, 4)))

@@ -44,7 +44,7 @@ from .field import expm_fast
 from .params import Track
 from .periodic import PeriodicTrack
 
-CACHE_VERSION = 2
+CACHE_VERSION = 3      # 3: observation kernels with their kinks (issue 16)
 
 
 def cache_dir() -> Path:
@@ -252,6 +252,39 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     K, pair_class, info = _truncate_and_prune(H, pair_class, tol, info)
     K = _interpolate_xi(K, q_xi, M)
     return GreensTable(M, dx, dt, V, s0, K, pair_class, ell, info)
+
+
+def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int = 16) -> np.ndarray:
+    """The part of the kernels h[m](r) (m/N, shape (len(r), n_mem)) above the quadrature's upper
+    limit w_top (rad/s), from the high-frequency form of the rail's receptance: a point force
+    sends shear waves both ways, H ≈ e^{−iω|r|/c*}/(iωZ), c* = c √(1 + iωτ), c = √(k_s G/ρ),
+    Z = 2√(ρA k_s G A) (supports left out up there). For ωτ ≪ 1 the rail's damping τ is a Gaussian
+    e^{−ω²σ²/2}, σ² = τ|r|/c, i.e. τ t at the wave front r = c t; taken as σ_m² = τ mδt (smooth in r:
+    the front of lag m is where it matters), so that with T_m = mδt − |r|/c
+
+        h_top[m](r) = −(1/(πZ)) [F_σ(T_{m+1}) − F_σ(T_m)],  σ = σ_{m+1}, σ_m,  F_σ(T) = ∫_{w_top}^∞ cos(ωT) e^{−ω²σ²/2}/ω² dω
+                    = E_ξ F_0(T + σξ) (ξ standard normal; Gauss–Hermite, ``n_gauss`` nodes),
+        F_0(T) = cos(w_top T)/w_top − |T| (π/2 − Si(w_top |T|)).
+
+    This is what a quadrature up to the Nyquist frequency leaves out, and near the load it is not
+    small: the shear kink (the jump 1/(k_s G A) of the slope of the deflection under a point load,
+    at every frequency) is a response that does not decay with frequency, of which the quadrature
+    keeps half (see docs/kinks.md). The damping rounds the shear wave fronts (r = c mδt)."""
+    import scipy.special
+
+    G, A, rho = rail.G, rail.A, rail.rho
+    c = math.sqrt(rail.shear_coef * G / rho)
+    Z = 2.0 * math.sqrt(rho * A * rail.shear_coef * G * A)
+    ar = np.abs(np.asarray(r, dtype=float))[:, None]
+    T = np.arange(n_mem + 1)[None, :] * dt - ar / c
+    sigma = np.sqrt(rail.damping_time * np.arange(n_mem + 1) * dt)[None, :]
+    xi, wt = np.polynomial.hermite_e.hermegauss(n_gauss) if rail.damping_time > 0.0 else (np.zeros(1), np.ones(1))
+    wt = wt / wt.sum()
+    F = np.zeros_like(T)
+    for x, g in zip(xi, wt):
+        Ts = np.abs(T + sigma * x)
+        F += g * (np.cos(w_top * Ts) / w_top - Ts * (0.5 * np.pi - scipy.special.sici(w_top * Ts)[0]))
+    return -(F[:, 1:] - F[:, :-1]) / (np.pi * Z)
 
 
 def _prune_length(track: Track, tol: float) -> float:
@@ -730,6 +763,11 @@ class ObservationTable:
 
     ``K[p, m]``: displacement (m/N, positive down for a downward force) at the end of step n + m
     due to a unit force held over step n at relative position r_p = r_min + p·δr.
+
+    ``kink_r`` (m, sorted) and ``kink_J[k, m]`` (m/N per m): where the kernels have a kink in r
+    and the jump of their slope ∂K/∂r there (right minus left). A Timoshenko rail's deflection
+    has a kink under a point load (r = 0, shear) and at every support (the reaction); the
+    interpolation in r adds these kinks exactly (see :meth:`rows`). Empty: none.
     """
 
     x_obs: float
@@ -738,16 +776,37 @@ class ObservationTable:
     dr: float
     K: np.ndarray
     info: dict = field(default_factory=dict)
+    kink_r: np.ndarray | None = None
+    kink_J: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.kink_r is None or self.kink_J is None:
+            self.kink_r, self.kink_J = np.zeros(0), np.zeros((0, self.K.shape[-1]))
+        self.kink_r = np.ascontiguousarray(self.kink_r, dtype=float)
+        self.kink_J = np.ascontiguousarray(self.kink_J, dtype=float)
+
+    @property
+    def kink_x(self) -> np.ndarray:
+        """The kinks' table coordinates (r − r_min)/δr."""
+        return (self.kink_r - self.r_min) / self.dr
 
     def rows(self, r: np.ndarray) -> np.ndarray:
         """Kernels (len(r), memory) at relative positions r; 0 outside the table.
 
-        Cubic (Catmull–Rom) in r: a piecewise-linear interpolant would put a kink in the response
-        each time a wheel crosses a table point (every δr/V), i.e. a spurious tone at V/δr in the
-        acceleration. The supports and the observation point sit on table points.
+        Catmull–Rom cubic in r (a piecewise-linear interpolant would put a kink in the response
+        each time a wheel crosses a table point, a spurious tone at V/δr), plus the kinks: for a
+        kernel K = smooth + Σ_k (J_k/2)|r − r_k| the Catmull–Rom interpolant of the table misses
+        (J_k/2)(|r − r_k| − CR[|· − r_k|](r)), nonzero only within two table intervals of r_k;
+        that term is added (:func:`kink_weights`), so the kinks are reproduced exactly and only
+        the smooth part is interpolated.
         """
         idx, w = self.stencil(r)
-        return np.einsum("ja,jam->jm", w, self.K[idx])
+        out = np.einsum("ja,jam->jm", w, self.K[idx])
+        x = (np.asarray(r, dtype=float) - self.r_min) / self.dr
+        inside = np.abs(w).sum(axis=1) > 0
+        for k, xk in enumerate(self.kink_x):
+            out += (kink_weights(x, xk, self.dr) * inside)[:, None] * self.kink_J[k]
+        return out
 
     def stencil(self, r: np.ndarray):
         """Catmull–Rom stencil of :meth:`rows`: table rows idx (len(r), 4) and weights w (0 outside)."""
@@ -762,14 +821,51 @@ class ObservationTable:
         return i1[:, None] + np.arange(-1, 3), w * (0.5 * inside)[:, None]
 
 
+def kink_weights(x, xk: float, dr: float) -> np.ndarray:
+    """(1/2)(|r − r_k| − CR[|· − r_k|](r)) (m) at table coordinates x for a kink at table
+    coordinate xk: times the slope jump, the part of the kink that the Catmull–Rom interpolant
+    of the table misses. Zero unless xk lies inside the stencil (⌊x⌋ − 1, ⌊x⌋ + 2)."""
+    x = np.asarray(x, dtype=float)
+    i = np.floor(x)
+    t = x - i
+    t2, t3 = t * t, t * t * t
+    w = 0.5 * np.stack([-t3 + 2 * t2 - t, 3 * t3 - 5 * t2 + 2, -3 * t3 + 4 * t2 + t, t3 - t2], axis=-1)
+    nodes = np.abs(i[..., None] + np.arange(-1, 3) - xk)
+    return 0.5 * dr * (np.abs(x - xk) - (w * nodes).sum(axis=-1))
+
+
+def _kink_positions(d: float, x_obs: float, L: float) -> np.ndarray:
+    """Relative source positions r (m, |r| < L, sorted) of the observation kernels' kinks: the
+    observation point itself (r = 0) and every support (s = n d, r = x_obs − n d)."""
+    n = np.arange(math.ceil((x_obs - L) / d), math.floor((x_obs + L) / d) + 1)
+    r = np.concatenate([[0.0], x_obs - n * d])
+    return np.unique(r[np.abs(r) < L])
+
+
 def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3, memory_s: float = 0.25,
-                        n_per_bay: int = 32, chunk: int = 512) -> ObservationTable:
+                        n_per_bay: int = 32, chunk: int = 512, kinks: bool = True,
+                        shear_kink: bool = True, speed: float | None = None) -> ObservationTable:
     """Fixed-receiver kernels at x_obs for sources within the static influence length.
 
     h[m](r) = (1/π) Re ∫ H(x_obs, x_obs − r; ω) Z(ω) e^{iωmδt} dω, Z = (e^{iωδt} − 1)/(iω): the
     exact response to a unit force held over one step. By reciprocity H(x_obs, s) = H(s, x_obs):
-    one load at x_obs, responses at every source position. Linear interpolation in r between
-    points d/n_per_bay apart.
+    one load at x_obs, responses at every source position, on a grid d/n_per_bay apart.
+
+    ``kinks``: also the jumps J of ∂h/∂r at r = 0 and at the supports (:class:`ObservationTable`),
+    from the same integral at r_k, r_k ± ε, r_k ± 2ε (ε = 1e-5 m): D(ε) = (h(r_k + ε) − 2 h(r_k)
+    + h(r_k − ε))/ε = J + ε h″ + O(ε³), so J = 2 D(ε) − D(2ε) + O(ε³).
+
+    ``shear_kink``: the kernels' part above the Nyquist frequency added from the rail's
+    high-frequency receptance (:func:`_shear_wave_tail`); without it the shear kink at r = 0 is
+    half its size (the static slope jump 1/(2 k_s G A) instead of 1/(k_s G A)).
+
+    ``speed`` (m/s, optional): the wheels' speed. The kernels' source position is the load's
+    position at the middle of the step. The lag-0 kernel (the end of the step in which the force
+    acts) is the near field the shear waves have spread over within the step, a tent of half-width
+    c δt about the load with the shear kink at its top; for a moving load that kink sits where the
+    load is at the end of the step, V δt/2 further (to within V/c). With the speed given the lag-0
+    kernel is taken there (a kink at r = V δt/2), so that obs.u sees the kink's passage when it
+    happens instead of half a step late.
     """
     dt = v.positive("dt_s", dt)
     memory_s = v.positive("memory_s", memory_s)
@@ -781,37 +877,57 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     L = _prune_length(track, tol)
     dr = d / n_per_bay
     r = np.arange(-L, L + 0.5 * dr, dr)
+    shift = 0.5 * v.positive("speed_m_per_s", speed) * dt if speed is not None and shear_kink else 0.0
+    rk = _kink_positions(d, x_obs, L) if kinks else np.zeros(0)
+    if kinks and shift:
+        rk = np.unique(np.r_[rk, shift])
+    eps = 1e-5
+    r_all = np.concatenate([r, (rk[:, None] + eps * np.arange(-2, 3)[None, :]).ravel()])
     n_mem = int(math.ceil(memory_s / dt))
     df = 1.0 / (3.0 * n_mem * dt)
     nw = int(math.ceil(0.5 / dt / df))
     f = (np.arange(nw) + 0.5) * df
     m = np.arange(n_mem)
-    K = np.zeros((len(r), n_mem))
+    K = np.zeros((len(r_all), n_mem))
+    K0 = np.zeros(len(r_all))                                   # lag 0 with the load at the step's end
     for start in range(0, nw, chunk):
         pt = PeriodicTrack(track, f[start:start + chunk])
         w = pt.omega
-        H = pt.receptance(x_obs - r, x_obs)                     # (nf, nr)
+        H = pt.receptance(x_obs - r_all, x_obs)                 # (nf, nr)
         Z = (np.exp(1j * w * dt) - 1.0) / (1j * w) * (2.0 * np.pi * df) / np.pi
         K += np.real(H.T @ (np.exp(1j * np.outer(w, m * dt)) * Z[:, None]))
+        if shift:
+            K0 += np.real(pt.receptance(x_obs - r_all + shift, x_obs).T @ Z)
+    w_top = 2.0 * np.pi * nw * df
+    if shear_kink:
+        K += _shear_wave_tail(track.rail, r_all, dt, n_mem, w_top)
+    if shift:
+        K[:, 0] = K0 + _shear_wave_tail(track.rail, r_all - shift, dt, 1, w_top)[:, 0]
     # Taper over the outer metre of the influence range, so that a wheel entering or leaving it
     # switches on smoothly (an abrupt switch starts a transient near the pinned–pinned frequency).
     taper_len = min(1.0, 0.25 * L)
-    edge = np.clip((L - np.abs(r)) / taper_len, 0.0, 1.0)
+    edge = np.clip((L - np.abs(r_all)) / taper_len, 0.0, 1.0)
     K *= (np.sin(0.5 * np.pi * edge) ** 2)[:, None]
+    Kk, K = K[len(r):].reshape(len(rk), 5, n_mem), K[:len(r)]
+    D1 = (Kk[:, 3] - 2.0 * Kk[:, 2] + Kk[:, 1]) / eps
+    D2 = (Kk[:, 4] - 2.0 * Kk[:, 2] + Kk[:, 0]) / (2.0 * eps)
+    J = 2.0 * D1 - D2
     tail = np.abs(np.cumsum(K[:, ::-1], axis=-1)[:, ::-1])
     ref = np.abs(K.sum(axis=-1)).max()
     bad = np.flatnonzero(~np.all(tail <= tol * ref, axis=0))
     n_keep = min(int(bad[-1] + 1) if bad.size else 1, n_mem)
     info = {"dt_s": dt, "memory_steps": n_keep, "memory_s": n_keep * dt, "influence_m": L, "dr_m": dr,
-            "df_Hz": df, "f_max_Hz": nw * df, "capped": n_keep >= n_mem}
-    return ObservationTable(x_obs, dt, float(r[0]), dr, K[:, :n_keep], info)
+            "df_Hz": df, "f_max_Hz": nw * df, "capped": n_keep >= n_mem, "kinks": int(len(rk))}
+    return ObservationTable(x_obs, dt, float(r[0]), dr, K[:, :n_keep], info, rk, J[:, :n_keep])
 
 
 class Observer:
     """Displacement at the fixed observation point, stepped with the same piecewise-constant wheel
     forces as :class:`Convolution`; velocity and acceleration by backward differences of the
     exact displacement samples (v at t_n is the mean over the last step; a at t_n is the central
-    second difference at t_{n−1}, one step late)."""
+    second difference at t_{n−1}, one step late: the acceleration seen through the filter
+    sinc²(f δt), −0.3 dB at 1 kHz and −1.8 dB at 2.5 kHz for δt = 1e-4 s). The kernels are
+    interpolated in the source position with their kinks (:meth:`ObservationTable.rows`)."""
 
     #: step through the compiled kernel (curvedrail._jit_rail) when numba is there
     use_jit = True
@@ -830,6 +946,8 @@ class Observer:
         self._x0 = x0[self._order].tolist()
         self._x0_arr = np.ascontiguousarray(x0[self._order])
         self._K = np.ascontiguousarray(table.K)                        # for the kernel (one layout)
+        self._xk = np.ascontiguousarray(table.kink_x)                  # kinks: table coordinates, slope jumps
+        self._Jk = np.ascontiguousarray(table.kink_J * table.dr)       # ... per table unit (the kernel's scale)
         self._dxdk = speed * table.dt / table.dr                       # ... and their change per step
 
     @property
@@ -855,7 +973,7 @@ class Observer:
         h, n = self.head, self.mem
         if self.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
             u = jit.observer_step(self._x0_arr, self._order, np.asarray(F, dtype=float), c, lo, hi, self._K,
-                                  self.buffer, h) if hi > lo else self.buffer[h]
+                                  self.buffer, h, self._xk, self._Jk) if hi > lo else self.buffer[h]
         else:
             u = self._blend_numpy(F, c, lo, hi)
         self.hist = (float(u), self.hist[0], self.hist[1])
@@ -879,6 +997,8 @@ class Observer:
                 idx += (i - 1, i, i + 1, i + 2)
                 w += (f * ((2.0 - t) * t - 1.0) * t, f * ((3.0 * t - 5.0) * t * t + 2.0),
                       f * ((4.0 - 3.0 * t) * t + 1.0) * t, f * (t - 1.0) * t * t)
+                for k in range(np.searchsorted(self._xk, i - 1, "right"), np.searchsorted(self._xk, i + 2, "left")):
+                    self.buffer[h:h + n] += (Fj * float(kink_weights(xj, self._xk[k], tab.dr))) * tab.kink_J[k]
             self.buffer[h:h + n] += np.dot(w, tab.K[idx])
         return self.buffer[h]
 
@@ -901,31 +1021,35 @@ class Observer:
         self.hist = tuple(float(x) for x in state["hist"])
 
 
-def observation_key(track: Track, x_obs, dt, tol, memory_s) -> str:
+def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None) -> str:
     """Cache key of an observation table: it depends on x_obs only through its place in the bay."""
     x_loc = round(float(x_obs) % track.spacing, 12)
     spec = {"v": CACHE_VERSION, "track": repr(track), "x_loc": x_loc, "dt": float(dt), "tol": float(tol),
             "memory_s": float(memory_s)}
+    if speed is not None:
+        spec["speed"] = float(speed)
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 
 def _save_obs(t: ObservationTable, path: Path):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, x_obs=t.x_obs, dt=t.dt, r_min=t.r_min, dr=t.dr, K=t.K, info=json.dumps(t.info))
+    np.savez(tmp, x_obs=t.x_obs, dt=t.dt, r_min=t.r_min, dr=t.dr, K=t.K, info=json.dumps(t.info), kink_r=t.kink_r,
+             kink_J=t.kink_J)
     os.replace(tmp, path)
 
 
 def _load_obs(path: Path) -> ObservationTable:
     z = np.load(path)
     return ObservationTable(float(z["x_obs"]), float(z["dt"]), float(z["r_min"]), float(z["dr"]), z["K"],
-                            json.loads(str(z["info"])))
+                            json.loads(str(z["info"])), z["kink_r"] if "kink_r" in z else None,
+                            z["kink_J"] if "kink_J" in z else None)
 
 
-def observation_table(track: Track, x_obs, dt, tol=1e-3, memory_s=0.25, cache=True) -> ObservationTable:
+def observation_table(track: Track, x_obs, dt, tol=1e-3, memory_s=0.25, cache=True, speed=None) -> ObservationTable:
     """Cached :func:`compute_observation`; a table of the same place in the bay is reused (shifted)."""
-    key = observation_key(track, x_obs, dt, tol, memory_s)
+    key = observation_key(track, x_obs, dt, tol, memory_s, speed)
     t = _from_cache(f"obs-{key}.npz", _cache_dirs(cache),
-                    lambda: compute_observation(track, x_obs, dt, tol, memory_s), _save_obs, _load_obs)
+                    lambda: compute_observation(track, x_obs, dt, tol, memory_s, speed=speed), _save_obs, _load_obs)
     t.x_obs = float(x_obs)   # the kernels depend on the relative position only (periodic track)
     return t

@@ -200,7 +200,8 @@ class TrackUnderTrain:
                                          offsets=offsets)
         self.roll_table = (greens.greens_table(self.track, self.speed, self.s0, dt, tol, mem, n_xi, cache=cache,
                                                f_max=f_max, offsets=offsets, response="phi") if roll else None)
-        self.obs_table = greens.observation_table(self.track, self.x_obs, self.table.dt, tol, mem, cache=cache)
+        self.obs_table = greens.observation_table(self.track, self.x_obs, self.table.dt, tol, mem, cache=cache,
+                                                  speed=self.speed)
         self.dt = self.table.dt
         # exact for the first 8 ms (else 20 or 50 ms), damped exponentials beyond (falls back to the plain
         # convolution if the fit is worse than 2e-3 of the peak kernel; see ExpTailConvolution)
@@ -362,7 +363,7 @@ class TrackUnderTrain:
         u_prev = c.u
         jit.step_sequence(F_w, c._slot_src, c._rows, c.k, c._hot, c.fine, len(c._hot) - 1,
                           c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, o._x0_arr, o._order, o._dxdk, o.k,
-                          float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads)
+                          float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads, o._xk, o._Jk)
         c.head, c.k = int(heads[0]), c.k + K
         o.head, o.k = int(heads[1]), o.k + K
         c.u = self.u = u_seq[-1].copy()
