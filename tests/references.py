@@ -225,3 +225,76 @@ def bloch_multipliers(rail, kappa, d, k_v, k_roll, omega) -> np.ndarray:
     P[0, 4] = k_v * D[4] / D[0]
     P[2, 6] = k_roll * D[6] / D[2]
     return np.linalg.eigvals(P @ scipy.linalg.expm(As * d))
+
+
+# --------------------------------------------------------------------------------------------
+# The rail with both planes (docs/physics-lateral.md): fork-supported span, sine modes
+#   w = W sin, psi = Psi cos, phi = Phi sin, v = V sin, chi = X cos, u = U cos (k = n pi / L)
+# --------------------------------------------------------------------------------------------
+def fork_modal_matrices_3d(rail, kappa, k, lat_shear_coef, e_c):
+    """Stiffness and mass (per unit L/2) in q = [W, Psi, Phi, V, X, U] from the energies.
+
+    Strains (v outward, e the centroid above the SC, u the centroid's axial displacement):
+      w' + psi                         = (k W + Psi) cos
+      psi' + kappa phi                 = (-k Psi + kappa Phi) sin
+      gamma = phi' - kappa psi         = (k Phi - kappa Psi) cos     (torsion GJ + EI_w k^2)
+      v' + chi - kappa (u - e psi)     = (kappa e Psi + k V + X - kappa U) cos
+      chi'                             = -k X sin
+      u' + kappa (v + e phi)           = (kappa e Phi + kappa V - k U) sin
+    Kinetic energy: rho [A w^2 + I psi^2 + I_lat chi^2 + A u^2 + A (v + e phi)^2
+    + (I_p - A e^2) phi^2 + I_w gamma^2]: the mass couples V and Phi by rho A e.
+    """
+    G = shear_modulus(rail)
+    z = 0.0
+    b = [(rail.shear_coef * G * rail.A, [k, 1, z, z, z, z]),
+         (rail.E * rail.I, [z, -k, kappa, z, z, z]),
+         (G * rail.J + rail.E * rail.I_w * k**2, [z, -kappa, k, z, z, z]),
+         (lat_shear_coef * G * rail.A, [z, kappa * e_c, z, k, 1, -kappa]),
+         (rail.E * rail.I_lat, [z, z, z, z, -k, z]),
+         (rail.E * rail.A, [z, z, kappa * e_c, kappa, z, -k])]
+    K = sum(c * np.outer(v, v) for c, v in b)
+    rho = rail.rho
+    M = np.diag([rho * rail.A, rho * rail.I, rho * rail.I_p, rho * rail.A, rho * rail.I_lat, rho * rail.A])
+    M[2, 3] = M[3, 2] = rho * rail.A * e_c
+    if rail.warping_inertia and rail.I_w > 0:
+        t = np.array([z, -kappa, k, z, z, z])
+        M = M + rho * rail.I_w * np.outer(t, t)
+    return K, M
+
+
+def fork_modal_frequencies_3d(rail, kappa, L, lat_shear_coef, e_c, n_max):
+    """Natural frequencies (Hz) of the fork-supported span, six per half-wave number n <= n_max,
+    returned as (n, f) pairs sorted by f."""
+    out = []
+    for n in range(1, n_max + 1):
+        K, M = fork_modal_matrices_3d(rail, kappa, n * math.pi / L, lat_shear_coef, e_c)
+        lam = scipy.linalg.eigh(K, M, eigvals_only=True)
+        out += [(n, math.sqrt(max(x, 0.0)) / (2 * math.pi)) for x in lam]
+    return sorted(out, key=lambda p: p[1])
+
+
+def ring_inextensional_frequency(EI, rhoA, kappa, k) -> float:
+    """Classic in-plane inextensional Euler-Bernoulli arc/ring mode (Hz), e.g. Love; Blevins:
+    omega^2 = EI k^2 (k^2 - kappa^2)^2 / [rho A (k^2 + kappa^2)]; for a ring k = n/R."""
+    return math.sqrt(EI * k**2 * (k**2 - kappa**2) ** 2 / (rhoA * (k**2 + kappa**2))) / (2 * math.pi)
+
+
+def winkler_timoshenko_static(EI, kGA, kf, x=0.0) -> float:
+    """Static deflection per unit force of an infinite Timoshenko beam on a Winkler foundation kf
+    (N/m^2), by residues of W(k) = (EI k^2 + kGA)/(kGA EI k^4 + kf EI k^2 + kf kGA) (the static
+    case of winkler_timoshenko_receptance; the two roots s = k^2 are complex for rail data)."""
+    a, b, c = kGA * EI, kf * EI, kf * kGA
+    s = np.roots([a, b, c]).astype(complex)
+    H = 0.0j
+    for j in range(2):
+        kj = np.sqrt(s[j])
+        if kj.imag < 0:
+            kj = -kj
+        H += 1j * (EI * s[j] + kGA) * np.exp(1j * kj * abs(x)) / (2.0 * kj * a * (s[j] - s[1 - j]))
+    return float(H.real)
+
+
+def winkler_bar_static(EA, kf) -> float:
+    """Static axial displacement per unit axial force of an infinite bar on a foundation kf (N/m^2):
+    u(0) = 1/(2 sqrt(EA kf))."""
+    return 1.0 / (2.0 * math.sqrt(EA * kf))
