@@ -103,11 +103,20 @@ CASE_KEYS: dict = {
                    Key("I_m4", NUMBER, core="rail.I_m4"), Key("I_lat_m4", NUMBER, core="rail.I_lat_m4"),
                    Key("J_m4", NUMBER, core="rail.J_m4"), Key("I_w_m6", NUMBER, core="rail.I_w_m6"),
                    Key("shear_coef", NUMBER, core="rail.shear_coef"), Key("e_sc_m", NUMBER, core="rail.e_sc_m"),
-                   Key("I_p_m4", NUMBER, core="rail.I_p_m4"), Key("warping_inertia", BOOL)),
+                   Key("I_p_m4", NUMBER, core="rail.I_p_m4"), Key("warping_inertia", BOOL),
+                   Key("lateral_shear_coef", NUMBER, core="rail.lateral_shear_coef"),
+                   Key("head_height_m", NUMBER, core="rail.head_height_m"),
+                   Key("foot_height_m", NUMBER, core="rail.foot_height_m")),
     "track.support": (Key("type", STRING, ("direct_fixation", "double_layer")),
                       Key("pad_width_m", NUMBER, core="support.pad_width_m"),
                       Key("sleeper_mass_kg", NUMBER, core="support.sleeper_mass_kg"),
-                      Key("pad", TABLE), Key("ballast", TABLE)),
+                      Key("pad", TABLE), Key("ballast", TABLE),
+                      Key("lateral_k_N_per_m", NUMBER, core="lateral.k_N_per_m"),
+                      Key("lateral_c_Ns_per_m", NUMBER, core="lateral.c_Ns_per_m"),
+                      Key("longitudinal_k_N_per_m", NUMBER, core="longitudinal.k_N_per_m"),
+                      Key("longitudinal_c_Ns_per_m", NUMBER, core="longitudinal.c_Ns_per_m"),
+                      Key("lateral_ballast_k_N_per_m", NUMBER, core="lateral_ballast.k_N_per_m"),
+                      Key("lateral_ballast_c_Ns_per_m", NUMBER, core="lateral_ballast.c_Ns_per_m")),
     "track.support.pad": _element("pad"),
     "track.support.ballast": _element("ballast"),
     "receptance": (Key("f_min_Hz", NUMBER), Key("f_max_Hz", NUMBER), Key("n_frequencies", INTEGER),
@@ -349,6 +358,26 @@ def track_from(case: dict) -> P.Track:
                    spacing=_get(t, "spacing_m", "track"), radius=_radius(t))
 
 
+def track3d_from(case: dict):
+    """The periodic track of a case with both planes (docs/physics-lateral.md): the section
+    heights from [track.rail] (defaults CHN60; the centroid from e_sc_m), the fasteners' lateral
+    and longitudinal Kelvin elements from [track.support] (defaults: the metro values for
+    direct fixation, the ballasted preset's for a double layer)."""
+    from curvedrail import lateral as L
+
+    t = _get(case, "track", "case")
+    track = track_from(case)
+    r = t.get("rail", "CHN60")
+    r = r if isinstance(r, dict) else {}
+    sec = L.LateralSection(r.get("lateral_shear_coef", 0.5), r.get("head_height_m", 0.134),
+                           r.get("foot_height_m", -0.042), track.rail.e_sc)
+    s = t.get("support", {})
+    d = L.BALLASTED_LATERAL if isinstance(track.support, P.DoubleLayer) else L.METRO_LATERAL
+    el = lambda key, e: P.Kelvin(s.get(f"{key}_k_N_per_m", e.k), s.get(f"{key}_c_Ns_per_m", e.c), key)  # noqa: E731
+    ballast = el("lateral_ballast", d.ballast) if isinstance(track.support, P.DoubleLayer) else None
+    return L.Track3D(track, sec, L.LateralSupport(el("lateral", d.lateral), el("longitudinal", d.longitudinal), ballast))
+
+
 #: Most supports of a finite beam (length_m / spacing_m), and of its elements' count: beyond
 #: that the beam's matrices take more memory than a workstation has.
 MAX_BEAM_SUPPORTS = 100_000
@@ -485,6 +514,16 @@ def check_track(case: dict):
         raise ParameterError("[track] is missing from the case file: every case describes a track")
     with case_names("track"):
         return track_from(case) if track_kind(case) == "periodic" else beam_from(case)
+
+
+def check_track3d(case: dict):
+    """The case's track with both planes (lateral receptances): periodic only, keys named as in
+    the case file."""
+    if track_kind(case) != "periodic":
+        raise ParameterError("[track] kind = 'finite' is invalid for lateral loads or responses: must be "
+                             "'periodic' (the finite beam is out of plane only)")
+    with case_names("track"):
+        return track3d_from(case)
 
 
 def check_fmu_inputs(case: dict) -> None:

@@ -86,6 +86,8 @@ def _check_receptance(args) -> None:
     case = _load(args)
     cases.check_keys(case)
     cases.check_track(case)
+    if "lateral" in (args.load, args.response):
+        cases.check_track3d(case)
     cases.receptance_settings(case, args.f_min, args.f_max, args.n, args.load_position, args.response_offsets)
     _out_file("--out", args.out, (".csv",))
     if args.plot is not None:
@@ -158,8 +160,10 @@ def _add_receptance(sub):
     p.add_argument("--load-position", help="'support', 'midspan' or a distance in m (periodic: from a support; finite: from the left end)")
     p.add_argument("--response-offsets", type=_number, nargs="+", metavar="DX",
                    help="response positions relative to the load, m (0 = point receptance)")
-    p.add_argument("--load", choices=("force", "torque"), default="force", help="unit vertical force or unit torque")
-    p.add_argument("--response", choices=("w", "phi"), default="w", help="vertical displacement or twist")
+    p.add_argument("--load", choices=("force", "lateral", "torque"), default="force",
+                   help="unit vertical force, lateral force at the head (outward) or torque")
+    p.add_argument("--response", choices=("w", "lateral", "phi"), default="w",
+                   help="vertical displacement, lateral displacement of the head (outward) or twist")
     p.set_defaults(func=_receptance, check=_check_receptance)
 
 
@@ -215,7 +219,7 @@ def _simulate(args) -> int:
 
     res = run_simulation(args.case, args.out, algorithm=args.algorithm, step=args.step, duration=args.duration,
                          record_every=args.record_every, progress=not args.no_progress, substeps=args.substeps,
-                         form=args.form)
+                         form=args.form, csv=args.csv)
     print(res.summary_text())
     return 0 if res.report.error is None else 3
 
@@ -240,6 +244,7 @@ def _add_simulate(sub, name, help_text, with_case=True):
     p.add_argument("--form", choices=("force", "contact"),
                    help="coupling form (default: the case's coupling.form): 'contact' runs the rail FMU with the contact "
                         "inside (plain jacobi or gauss-seidel; --step is then the communication step)")
+    p.add_argument("--csv", action="store_true", help="also write results.csv (text; results.h5 is always written)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_simulate if with_case else _demo, check=_check_simulate, case=None)
 

@@ -12,7 +12,24 @@ from . import cases
 from .results import write_csv, write_metadata
 
 UNITS = {("force", "w"): "m_per_N", ("force", "phi"): "rad_per_N",
-         ("torque", "w"): "m_per_Nm", ("torque", "phi"): "rad_per_Nm"}
+         ("torque", "w"): "m_per_Nm", ("torque", "phi"): "rad_per_Nm",
+         ("force", "lateral"): "m_per_N", ("lateral", "w"): "m_per_N", ("lateral", "lateral"): "m_per_N",
+         ("lateral", "phi"): "rad_per_N", ("torque", "lateral"): "m_per_Nm"}
+
+
+def is_lateral(load: str, response: str) -> bool:
+    """True if the pair needs the rail with both planes (curvedrail.periodic3d)."""
+    return "lateral" in (load, response)
+
+
+def _periodic(case: dict, f, load: str, response: str):
+    """The periodic solver of the pair: out of plane only (as before) or both planes."""
+    if is_lateral(load, response):
+        from curvedrail.periodic3d import PeriodicTrack3D
+
+        with cases.case_names("track"):
+            return PeriodicTrack3D(cases.track3d_from(case), f)
+    return PeriodicTrack(cases.track_from(case), f)
 
 
 @dataclass
@@ -38,7 +55,7 @@ def compute(case: dict, settings: cases.ReceptanceSettings, load="force", respon
     """H (nf, nx) for the case's track at the settings' frequencies and positions."""
     f, x, xi = settings.frequency_Hz, settings.response_positions_m, settings.load_position_m
     if cases.track_kind(case) == "periodic":
-        return PeriodicTrack(cases.track_from(case), f).receptance(x, xi, load, response)
+        return _periodic(case, f, load, response).receptance(x, xi, load, response)
     beam = cases.beam_from(case, f_max_Hz=max(float(f.max()), 100.0))
     return beam.receptance(f, x, xi, load, response)
 
@@ -48,7 +65,7 @@ def standard_curves(case: dict, f: np.ndarray, load="force", response="w") -> di
     at mid-span (periodic track), or at mid-span and quarter span (finite beam)."""
     if cases.track_kind(case) == "periodic":
         d = case["track"]["spacing_m"]
-        pt = PeriodicTrack(cases.track_from(case), f)
+        pt = _periodic(case, f, load, response)
         Hs = pt.receptance([0.0, 0.5 * d], 0.0, load, response)
         Hm = pt.receptance([0.5 * d], 0.5 * d, load, response)
         return {"point, above support": Hs[:, 0], "point, mid-span": Hm[:, 0],

@@ -20,6 +20,7 @@ dS/ds = A S adds to the out-of-plane rows of :func:`.field.field_matrix`::
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -221,3 +222,47 @@ def mirror_signs3d(lay: Layout3D) -> np.ndarray:
     """R with R A R = −A and R P R = P⁻¹ (mirror s → −s). Even: Q, M_x, V, psi, gamma, chi, u;
     odd: M_y, B, M_z, N, w, phi, v."""
     return np.array([-1.0 if nm in ("My", "B", "Mz", "N", "w", "phi", "v") else 1.0 for nm in lay.names])
+
+
+def expm_mirror(M: np.ndarray, signs: np.ndarray, theta2: float = 0.25) -> np.ndarray:
+    """e^{M} for a stack of matrices with R M R = −M (R = diag(signs)), from 7×7 blocks.
+
+    With even/odd parts M = [[0, B], [C, 0]] and X = BC: e^{M} = [[I + c, S B], [C S, I + C G B]],
+    c = cosh√X − I = X G, G = (cosh√X − I)/X, S = sinh√X/√X (power series, no root taken). The
+    series run on X/4^s with ‖X/4^s‖₁ ≤ theta2 (truncation ≤ theta2⁷/15! ≈ 5e-17), then s
+    doublings c ← 4c + 2c², S ← 2S(I + c), G ← 2G(2I + c). One diagonal balancing for the stack.
+    """
+    M = np.asarray(M)
+    import scipy.linalg    # here, not at the top (as field.expm_fast)
+    big = np.abs(M).reshape(-1, *M.shape[-2:]).max(axis=0)
+    _, (sc, _) = scipy.linalg.matrix_balance(big + np.eye(M.shape[-1]) * 1e-300, permute=False, separate=True)
+    e, o = np.flatnonzero(signs > 0), np.flatnonzero(signs < 0)
+    B = M[..., e[:, None], o[None, :]] * (sc[o][None, :] / sc[e][:, None])
+    C = M[..., o[:, None], e[None, :]] * (sc[e][None, :] / sc[o][:, None])
+    X = B @ C
+    norm = np.abs(X).sum(axis=-2).max()
+    s = max(0, int(np.ceil(np.log(norm / theta2) / np.log(4.0)))) if norm > 0 else 0
+    X = X / 4.0**s
+    m = X.shape[-1]
+    eye = np.eye(m)
+    X2 = X @ X
+    X3 = X2 @ X
+    f = [1.0 / math.factorial(j) for j in range(16)]
+
+    def series(a):      # a[0] I + a[1] X + ... + a[6] X^6
+        return a[0] * eye + a[1] * X + a[2] * X2 + a[3] * X3 + X3 @ (a[4] * X + a[5] * X2 + a[6] * X3)
+    S = series([f[2 * j + 1] for j in range(7)])          # sinh√X/√X
+    G = series([f[2 * j + 2] for j in range(7)])          # (cosh√X − 1)/X
+    c = X @ G
+    S, G = S / 2.0**s, G / 4.0**s                          # S(y) = y sinhc, G(y) = y² g at y = 2^-s
+    for _ in range(s):
+        G = 2.0 * (2.0 * G + G @ c)
+        S = 2.0 * (S + S @ c)
+        c = 4.0 * c + 2.0 * (c @ c)
+    n = M.shape[-1]
+    out = np.empty(M.shape, dtype=np.result_type(M, complex))
+    out[..., e[:, None], e[None, :]] = eye + c
+    out[..., e[:, None], o[None, :]] = S @ B
+    out[..., o[:, None], e[None, :]] = C @ S
+    out[..., o[:, None], o[None, :]] = np.eye(n - m) + C @ G @ B
+    return out * (sc[:, None] / sc[None, :])

@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _validate as v
-from .field import expm_fast
-from .field3d import (LOADS3D, RESPONSES3D, field_matrix3d, layout3d_for, load_jump3d, mirror_signs3d,
+from .field3d import (LOADS3D, RESPONSES3D, expm_mirror, field_matrix3d, layout3d_for, load_jump3d, mirror_signs3d,
                       point_matrix, response_row, state_scale3d, support_stiffness)
 from .lateral import Track3D
 from .periodic import _decaying_power, _in_threads, bloch_waves, energy_flux
@@ -53,12 +52,13 @@ class PeriodicTrack3D:
         self.D = D = state_scale3d(rail, d)
         self.A = field_matrix3d(rail, track3d.section, track.curvature, w, scale_length=d, foundation=foundation)
         self._Ecache = {}
+        self._signs = mirror_signs3d(lay)
         Eh = self._E1(0.5 * d)
         if point_supports:
             self.P = point_matrix(lay, support_stiffness_of(track3d, w), D)
         else:
             self.P = np.broadcast_to(np.eye(lay.n, dtype=complex), self.A.shape).copy()
-        lam, Vm = _in_threads(bloch_waves, Eh @ self.P @ Eh, mirror_signs3d(lay))
+        lam, Vm = _in_threads(bloch_waves, Eh @ self.P @ Eh, self._signs)
         V = self.P @ Eh @ Vm
         V = V / np.linalg.norm(V, axis=-2, keepdims=True)
         h = lay.half
@@ -88,7 +88,7 @@ class PeriodicTrack3D:
         E = self._Ecache.get(key)
         if E is None:
             E = (np.broadcast_to(np.eye(self.layout.n, dtype=complex), self.A.shape) if key == 0.0
-                 else _in_threads(expm_fast, self.A * key))
+                 else _in_threads(expm_mirror, self.A * key, self._signs))
             self._Ecache[key] = E
         return E
 
@@ -126,14 +126,14 @@ class PeriodicTrack3D:
         keys, inv = np.unique(np.round(x_loc, 12), return_inverse=True)
         out = np.empty((len(self.omega), len(x), rows.shape[0], len(loads)), dtype=complex)
         for k, xl in enumerate(keys):
-            R = np.einsum("ri,fij->frj", rows, self._E1(xl))                      # (nf, nr, n)
+            R = rows @ self._E1(xl)                                                 # (nf, nr, n)
             for sel, V, lam, amp, sgn in ((right, self.V_R, self.lam_R, a, 1), (~right, self.V_L, self.lam_L, b, -1)):
                 cols = np.flatnonzero(sel & (inv == k))
                 if cols.size == 0:
                     continue
-                g = np.einsum("frj,fjw->frw", R, V)                                 # (nf, nr, h)
+                g = R @ V                                                           # (nf, nr, h)
                 p = _decaying_power(lam[:, None, :], (sgn * np.maximum(sgn * dn[cols], 0))[None, :, None])
-                out[:, cols] = np.einsum("frw,fcw,fwm->fcrm", g, p, amp)
+                out[:, cols] = (g[:, None, :, :] * p[:, :, None, :]) @ amp[:, None]
         return out
 
     def receptance(self, x, xi: float, load: str = "force", response: str = "w") -> np.ndarray:
