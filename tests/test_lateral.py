@@ -199,7 +199,7 @@ def test_fork_span_natural_frequencies(rail, kappa, L, n_max, f_max):
     # The fork-supported span (w = M_y = phi = B = 0, v = M_z = N = 0 at both ends) has exact sine
     # modes in both planes; the 6x6 energy eigenproblem per half-wave number (references.py) gives
     # its natural frequencies. The transfer-matrix determinant must change sign within +-1e-4 of
-    # each (the issue's tolerance; observed root errors <= 1e-12: both are exact). Strong
+    # each (the issue's tolerance; observed root errors <= 1.5e-9: both are exact). Strong
     # curvature makes every in-plane/out-of-plane coupling term visible. The span is kept short
     # next to the warping length sqrt(E I_w/GJ) = 0.13 m x ln(1e16): e^{L/0.13} growth in e^{AL}
     # costs digits of the determinant (3 m with warping lost 5 digits: the chaining trap).
@@ -279,10 +279,12 @@ def _finite_track_receptance(t3, f, n_bays, xi_node, n_el=4):
 
 def test_periodic_against_a_long_finite_track():
     # A damped variant of the metro track (rail loss factor 0.1 at 1 kHz, longitudinal damping
-    # 0.5 MN s/m) so that waves reflected at the far ends of a 250 m track decay below 1e-3; the
-    # periodic receptance matrix at a support and at mid-bay against the finite track's centre,
-    # 1e-3 of the largest entry of each matrix (the issue's figure for the vertical; observed
-    # ~1e-6 and below). Frequencies keep clear of the elements' clamped resonances (> 2 kHz).
+    # 0.5 MN s/m) so that waves reflected at the far ends of a 250 m track decay far below 1e-8; the
+    # periodic receptance matrix at a support and at mid-bay against the finite track's centre.
+    # The issue asks 1e-3 (as for the vertical); both methods are exact for the same field, so
+    # the difference is round-off plus the end reflections (< 1e-10 with this damping): observed
+    # <= 4e-11 of the largest entry of each matrix; asserted 1e-8. Frequencies keep clear of the
+    # elements' clamped resonances (> 2 kHz for d/4 elements).
     base = metro_3d(400.0)
     t3 = base.with_(track=base.track.with_(rail=replace(CHN60, loss_factor=0.1)),
                     support=replace(base.support, longitudinal=Kelvin(20e6, 0.5e6, "longitudinal")))
@@ -292,7 +294,7 @@ def test_periodic_against_a_long_finite_track():
         Hp = pt.receptance_matrix([xi], xi)[:, 0]
         Hf = _finite_track_receptance(t3, f, 400, xi_node)
         err = np.abs(Hp - Hf).max(axis=(1, 2)) / np.abs(Hp).max(axis=(1, 2))
-        assert np.all(err < 1e-3), err
+        assert np.all(err < 1e-8), err
 
 
 # --------------------------------------------------------------------------------------------
@@ -317,6 +319,21 @@ def test_reciprocity_of_the_full_receptance_matrix():
                 dxi = np.abs(np.diagonal(Hp[xi], axis1=1, axis2=2))
                 scale = np.sqrt(dx[:, :, None] * dxi[:, None, :])
                 assert np.all(np.abs(a - b) <= 1e-7 * scale), np.max(np.abs(a - b) / scale)
+
+
+def test_flipping_the_curvature_reverses_only_the_vertical_to_lateral_cross_terms():
+    # kappa -> -kappa is the mirror image of the track in its vertical plane: w is kept, v and phi
+    # (defined along -e_y, outward for kappa > 0) reverse. So H[w, lateral] and H[w, phi] (and
+    # their reciprocals) change sign, every other entry of the 3x3 matrix is kept. Round-off:
+    # 1e-9 of sqrt(|H_rr| |H_ll|).
+    f = np.array([2.0, 120.0, 460.0, 1500.0])
+    a = PeriodicTrack3D(metro_3d(150.0), f).receptance_matrix([0.0, 0.4], 0.1)
+    b = PeriodicTrack3D(metro_3d(-150.0), f).receptance_matrix([0.0, 0.4], 0.1)
+    sign = np.array([[1, -1, -1], [-1, 1, 1], [-1, 1, 1]])
+    diag = np.abs(np.diagonal(a, axis1=2, axis2=3))[:, :1]
+    scale = np.sqrt(diag[..., :, None] * diag[..., None, :])
+    assert np.all(np.abs(b - sign * a) <= 1e-9 * scale)
+    assert np.all(np.abs(a[:, :, 0, 1]) > 1e-6 * scale[:, :, 0, 1])     # the cross term is there
 
 
 def test_passivity_of_the_point_receptance_matrix():
