@@ -200,9 +200,9 @@ def test_fork_span_natural_frequencies(rail, kappa, L, n_max, f_max):
     # modes in both planes; the 6x6 energy eigenproblem per half-wave number (references.py) gives
     # its natural frequencies. The transfer-matrix determinant must change sign within +-1e-4 of
     # each (the tolerance; observed root errors <= 1.5e-9: both are exact). Strong
-    # curvature makes every in-plane/out-of-plane coupling term visible. The span is kept short
-    # next to the warping length sqrt(E I_w/GJ) = 0.13 m x ln(1e16): e^{L/0.13} growth in e^{AL}
-    # costs digits of the determinant (3 m with warping lost 5 digits: the chaining trap).
+    # curvature makes every in-plane/out-of-plane coupling term visible. With warping the span is
+    # kept to a few warping lengths sqrt(E I_w/GJ) = 0.13 m: e^{AL} grows like e^{L/0.13 m} and the
+    # determinant loses those digits (3 m with warping lost 5 digits: the chaining trap).
     det = _fork_determinant(rail, SEC, kappa, L)
     modes = [(n, fr) for n, fr in ref.fork_modal_frequencies_3d(rail, kappa, L, SEC.shear_coef, SEC.e_c, n_max)
              if 1.0 < fr < f_max]
@@ -383,3 +383,23 @@ def test_bad_names_raise():
         pt.receptance([0.0], 0.0, "force", "y")
     with pytest.raises(ParameterError):
         LateralSection(shear_coef=0.0)
+
+
+def test_case_keys_and_the_receptance_job(tmp_path):
+    # The case keys reach the model (one changed value each) and the receptance job's lateral
+    # pair equals the solver called directly (same numbers: 0 difference).
+    from railcosim import cases
+    from railcosim.receptance import run_receptance
+
+    case = cases.load_case("metro_r400")
+    case["track"]["support"].update(lateral_k_N_per_m=12e6, longitudinal_k_N_per_m=25e6, lateral_c_Ns_per_m=0.04e6)
+    cases.check_keys(case)
+    t3 = cases.check_track3d(case)
+    assert (t3.support.lateral.k, t3.support.lateral.c, t3.support.longitudinal.k) == (12e6, 0.04e6, 25e6)
+    assert (t3.section.z_head, t3.section.z_foot, t3.section.e_c) == (0.134, -0.042, CHN60.e_sc)
+    res = run_receptance(case, tmp_path / "r.csv", n=12, load="lateral", response="phi")
+    H = PeriodicTrack3D(t3, res.frequency_Hz).receptance(res.x_m, res.xi_m, "lateral", "phi")
+    assert np.array_equal(res.H, H) and res.unit == "rad_per_N"
+    bad = dict(case, track=dict(case["track"], support=dict(case["track"]["support"], lateral_k_N_per_m=-1.0)))
+    with pytest.raises(ParameterError, match=r"\[track.support\] lateral_k_N_per_m"):
+        cases.check_track3d(bad)
