@@ -403,3 +403,23 @@ def test_case_keys_and_the_receptance_job(tmp_path):
     bad = dict(case, track=dict(case["track"], support=dict(case["track"]["support"], lateral_k_N_per_m=-1.0)))
     with pytest.raises(ParameterError, match=r"\[track.support\] lateral_k_N_per_m"):
         cases.check_track3d(bad)
+
+
+def test_the_metro_figures_of_the_docs():
+    # docs/physics-lateral.md section 8, reproduced (4 digits as printed: 1e-3 relative): static
+    # head displacement and twist under 10 kN outward at the head (0.01 Hz), above a support and
+    # at mid-span; the lateral pinned-pinned frequency 460.4 Hz as the fork mode of one bay and as
+    # the mid-span receptance peak of the undamped periodic track (0.1 Hz grid).
+    from scipy.signal import find_peaks
+
+    t3, d = metro_3d(400.0), 0.625
+    pt = PeriodicTrack3D(t3, [0.01])
+    for xi, head, twist in ((0.0, 3.454e-3, 0.01738), (d / 2, 3.461e-3, 0.01739)):
+        H = pt.receptance_matrix([xi], xi)[0, 0] * 1e4
+        assert H[1, 1].real == pytest.approx(head, rel=1e-3) and H[2, 1].real == pytest.approx(twist, rel=1e-3)
+    modes = [fr for n, fr in ref.fork_modal_frequencies_3d(CHN60, 1 / 400, d, SEC.shear_coef, SEC.e_c, 1)]
+    assert modes[0] == pytest.approx(460.4, abs=0.05) and modes[1] == pytest.approx(829.7, abs=0.05)
+    f = np.arange(440.0, 480.0, 0.1)
+    Hm = np.abs(PeriodicTrack3D(t3, f).receptance([d / 2], d / 2, "lateral", "lateral")[:, 0])
+    pk, _ = find_peaks(Hm)
+    assert len(pk) == 1 and abs(f[pk[0]] - modes[0]) <= 0.1
