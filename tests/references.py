@@ -298,3 +298,51 @@ def winkler_bar_static(EA, kf) -> float:
     """Static axial displacement per unit axial force of an infinite bar on a foundation kf (N/m^2):
     u(0) = 1/(2 sqrt(EA kf))."""
     return 1.0 / (2.0 * math.sqrt(EA * kf))
+
+
+def straight_lateral_torsional_receptance(rail, lat_shear_coef, z_h, z_f, e_c, k_lat, k_roll, omega, x=0.0):
+    """Head-to-head lateral receptance (v + z_h phi per outward force at the head) of an infinite
+    straight rail on a continuous foundation: lateral k_lat (N/m^2, complex) at the foot height
+    z_f and roll k_roll (N m/rad per m), by the Fourier integral of the 3x3 dynamic stiffness in
+    q = [V, X, Phi] for v = V e^{ikx}, chi = X e^{ikx}, phi = Phi e^{ikx}:
+
+      k_y GA |ik V + X|^2 + EI_lat k^2 |X|^2 + (GJ k^2 + EI_w k^4) |Phi|^2 + k_lat |V + z_f Phi|^2
+      + k_roll |Phi|^2 - w^2 [rho A |V + e Phi|^2 + rho I_lat |X|^2 + (rho I_p - rho A e^2) |Phi|^2
+      + rho I_w k^2 |Phi|^2]
+
+    H(x) = (1/2 pi) int c^H Z(k)^-1 c e^{ikx} dk, c = [1, 0, z_h]; even in k, integrated on [0, inf)
+    by scipy.integrate.quad (cos weight for x != 0). Needs a lossy foundation or omega below the
+    first cut-on (no real pole)."""
+    import scipy.integrate
+
+    G = shear_modulus(rail)
+    kGA, EIl = lat_shear_coef * G * rail.A, rail.E * rail.I_lat
+    rho, w2 = rail.rho, omega**2
+    c = np.array([1.0, 0.0, z_h])
+
+    def g(k):
+        Z = np.zeros((3, 3), dtype=complex)
+        a = np.array([1j * k, 1.0, 0.0])
+        Z += kGA * np.outer(np.conj(a), a)
+        Z[1, 1] += EIl * k * k - rho * rail.I_lat * w2
+        Z[2, 2] += G * rail.J * k * k + rail.E * rail.I_w * k**4 + k_roll \
+            - w2 * (rho * rail.I_p - rho * rail.A * e_c**2 + rho * rail.I_w * k * k)
+        b = np.array([1.0, 0.0, z_f])
+        Z += k_lat * np.outer(b, b)
+        m = np.array([1.0, 0.0, e_c])
+        Z -= w2 * rho * rail.A * np.outer(m, m)
+        return c @ np.linalg.solve(Z, c)
+
+    out = 0.0j
+    for part in (np.real, np.imag):
+        fn = lambda k: float(part(g(k)))  # noqa: E731
+        if x == 0.0:
+            val = scipy.integrate.quad(fn, 0.0, np.inf, epsabs=0.0, epsrel=1e-11, limit=400)[0]
+        else:
+            # finite pieces with the cos weight (QAWO); beyond k = 1e4 rad/m the integrand is below
+            # 1e-8 of its value at 0 (it falls like 1/k^2) and its cos-weighted tail like 1/(x k^2)
+            edges = np.concatenate([[0.0], np.geomspace(1.0, 1e4, 41)])
+            val = sum(scipy.integrate.quad(fn, a, b, weight="cos", wvar=abs(x), epsabs=0.0, epsrel=1e-11,
+                                           limit=400)[0] for a, b in zip(edges[:-1], edges[1:]))
+        out += (1.0 if part is np.real else 1j) * val / math.pi
+    return out

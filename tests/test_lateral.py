@@ -174,6 +174,28 @@ def test_dynamic_lateral_on_a_continuous_damped_foundation():
     assert np.all(np.abs(H - Hr) <= 1e-8 * np.abs(Hr[:, :1]))
 
 
+def test_heights_on_a_straight_rail_against_a_fourier_integral():
+    # The couplings by the heights (force at the head z_h, lateral foundation at the foot z_f, roll
+    # foundation, mass centre e with its inertia) on a straight rail with a continuous damped
+    # foundation (the metro fastener values per metre), against a second method: the Fourier
+    # integral of the 3x3 dynamic stiffness in (v, chi, phi) written from the energies
+    # (references.straight_lateral_torsional_receptance, scipy quad). Head-to-head receptance at
+    # 0 and 0.7 m from the load; 2e-8 relative (quadrature: observed <= 3e-9, model round-off 2e-13).
+    t3 = metro_3d(math.inf)
+    sec = t3.section
+    f = np.array([1e-4, 40.0, 300.0, 900.0])
+    w = 2 * np.pi * f
+    kl = (10e6 + 1j * w * 0.05e6) / 0.625
+    kr = (4.2e6 + 1j * w * 0.05e6) * 0.15**2 / 12 / 0.625
+    K = support_stiffness(layout3d_for(CHN60), sec, 0 * w, kr, kl, 0 * w)
+    pt = PeriodicTrack3D(t3, f, foundation=K, point_supports=False)
+    for x in (0.0, 0.7):
+        H = pt.receptance([x], 0.0, "lateral", "lateral")[:, 0]
+        Hr = np.array([ref.straight_lateral_torsional_receptance(CHN60, sec.shear_coef, sec.z_head, sec.z_foot,
+                                                                 sec.e_c, kl[i], kr[i], w[i], x) for i in range(len(f))])
+        assert np.all(np.abs(H - Hr) <= 2e-8 * np.abs(Hr)), np.abs(H - Hr) / np.abs(Hr)
+
+
 # --------------------------------------------------------------------------------------------
 # Curved span: natural frequencies against the sine-mode energy solution
 # --------------------------------------------------------------------------------------------
@@ -302,11 +324,13 @@ def test_periodic_against_a_long_finite_track():
 # --------------------------------------------------------------------------------------------
 def test_reciprocity_of_the_full_receptance_matrix():
     # H(x, xi)[r, l] = H(xi, x)[l, r] with (force, w), (lateral, lateral at the head), (torque, phi)
-    # the work-conjugate pairs (Maxwell-Betti). Scaled by sqrt(|H_rr(x,x)| |H_ll(xi,xi)|); tolerance
+    # the work-conjugate pairs (Maxwell-Betti); also the 12-state (no warping) model. Scaled by sqrt(|H_rr(x,x)| |H_ll(xi,xi)|); tolerance
     # 1e-7 as for the vertical (round-off times the conditioning of the Bloch eigenvectors).
     f = np.array([1.0, 55.0, 300.0, 540.0, 1000.0, 2500.0])
-    for trk in (metro_3d(400.0), ballasted_3d(-200.0)):
+    no_warping = metro_3d(300.0).with_(track=metro_3d(300.0).track.with_(rail=replace(CHN60, I_w=0.0)))
+    for trk in (metro_3d(400.0), ballasted_3d(-200.0), no_warping):
         pt = PeriodicTrack3D(trk, f)
+        assert pt.layout.n == (12 if trk is no_warping else 14)
         xs = [0.0, 0.13, 0.3125, 1.9]
         Hp = {x: pt.receptance_matrix([x], x)[:, 0] for x in xs}
         for x in xs:
