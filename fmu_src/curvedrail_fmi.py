@@ -125,6 +125,47 @@ def release_pythonfmu_state_at_exit(resources) -> list:
     return done
 
 
+def _strip_if_redefined_by_find_class(cls) -> bool:
+    """True (and ``cls`` emptied) if ``cls`` is the throw-away copy that pythonfmu 0.7.0's
+    ``findClass`` makes at each instantiation.
+
+    ``findClass`` imports the entry script as a module and then compiles and executes the
+    script's source again, with the module's dict as globals and a fresh dict as locals, to find
+    the slave class by name; it then takes the class from the module and discards the copy. The
+    copy leaked: the list of its MRO made by findClass is never released, so the class, its
+    functions and the freshly compiled code objects of the whole script stayed alive (measured:
+    75 kB per instantiation of the rail FMU, 61 kB of the vehicle FMU; 1000 cycles +75 MB). And
+    findClass releases the module dict once (``Py_DECREF`` of the borrowed ``PyModule_GetDict``),
+    which only the leaked functions' references to their globals kept from freeing the dict.
+    So here, for a class defined at the top level of code run with separate locals (only that
+    re-execution does so; an import or a reload runs with locals = globals): take the one
+    reference to the module dict that findClass will release, and delete the copy's own
+    attributes (what is left, a bare class object, is about 1 kB)."""
+    frame = sys._getframe(1)
+    for _ in range(3):               # the class statement's scope, above ABCMeta.__new__
+        if frame is None or frame.f_code.co_name == "<module>":
+            break
+        frame = frame.f_back
+    if frame is None or frame.f_code.co_name != "<module>":
+        return False
+    if frame.f_locals is frame.f_globals:
+        return False
+    module = sys.modules.get(cls.__module__)
+    if module is None or vars(module) is not frame.f_globals:
+        return False
+    original = frame.f_globals.get(cls.__name__)
+    if original is None or original is cls or not isinstance(original, type):
+        return False
+    _hold(frame.f_globals)
+    for name in list(vars(cls)):
+        if name not in ("__module__", "__qualname__", "__doc__", "__dict__", "__weakref__"):
+            try:
+                delattr(cls, name)
+            except (AttributeError, TypeError):
+                pass
+    return True
+
+
 class ModelSlave(Fmi2Slave):
     """Base of the project's slaves: subclasses set ``self.model`` (with get_state/set_state)
     and list ``STATE``: names of list attributes (copied) and scalars saved with the state."""
@@ -133,6 +174,8 @@ class ModelSlave(Fmi2Slave):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if _strip_if_redefined_by_find_class(cls):
+            return
         for name in ENTRY_POINTS:
             method = getattr(cls, name)
             if not getattr(method, "guarded", False):
@@ -149,6 +192,12 @@ class ModelSlave(Fmi2Slave):
         self._get_plans, self._set_plans = {}, {}
         if os.environ.get("CURVEDRAIL_PYTHONFMU_EXIT_FIX", "1") != "0":   # 0: pythonfmu's exit as shipped (tests)
             release_pythonfmu_state_at_exit(self.resources)
+        if self.resources and sys.path.count(self.resources) > 1:
+            # pythonfmu inserts the resources folder at the front of sys.path at every
+            # instantiation: keep one (1000 instances made sys.path 1000 entries long, and every
+            # import that misses looked through all of them)
+            first = sys.path.index(self.resources)
+            sys.path[first + 1:] = [p for p in sys.path[first + 1:] if p != self.resources]
 
     def get_real(self, vrs):
         """pythonfmu's get_real without its per-variable type checks (getters looked up once)."""

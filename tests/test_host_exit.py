@@ -31,7 +31,48 @@ N_PROCESSES = 30
 N_STEPS = 200
 PARALLEL = 2
 
-_FMPY_HOST = textwrap.dedent("""
+# Prepended to every host: its first atexit handler runs last of the Python ones, just before the
+# C library's exit handlers. It reports, for each pythonfmu binary of ours still mapped, whether
+# the static shared_ptr<PyState> is still set: if so, the C exit handlers destroy it and
+# finalizePythonInterpreter then writes into the freed block (the defect). The symbol comes from
+# the binary's ELF symbol table, the load address from /proc/self/maps. Deterministic, unlike
+# the abort, which needs the freed block in one of glibc's bins and not another.
+_PROBE = textwrap.dedent("""
+    import atexit, ctypes, struct
+
+    def _symbol(path, name):
+        data = open(path, "rb").read()
+        shoff, = struct.unpack_from("<Q", data, 0x28)
+        shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
+        secs = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
+        for sh in secs:
+            if sh[1] == 2:                                   # SHT_SYMTAB
+                strtab = secs[sh[6]]
+                for off in range(sh[4], sh[4] + sh[5], 24):
+                    st_name, _, _, _, st_value, _ = struct.unpack_from("<IBBHQQ", data, off)
+                    end = data.index(b"\\0", strtab[4] + st_name)
+                    if data[strtab[4] + st_name:end] == name:
+                        return st_value
+        return None
+
+    def _probe():
+        bases = {}
+        for line in open("/proc/self/maps"):
+            f = line.split(None, 5)
+            if len(f) == 6 and f[5].rstrip().endswith((os.sep + "CurvedRailTrack.so", os.sep + "MetroTrain.so")):
+                bases.setdefault(f[5].rstrip(), int(f[0].split("-")[0], 16) - int(f[2], 16))
+        held = 0
+        for path, base in bases.items():
+            where = _symbol(path, b"_ZN12_GLOBAL__N_17pyStateE")
+            if where is not None and any(struct.unpack("<QQ", ctypes.string_at(base + where, 16))):
+                held += 1
+        print(f"PROBE: {len(bases)} mapped, {held} with pyState still set", flush=True)
+
+    import os
+    atexit.register(_probe)
+""")
+
+_FMPY_HOST = _PROBE + textwrap.dedent("""
     import sys
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -70,7 +111,7 @@ _FMPY_HOST = textwrap.dedent("""
     print("RELEASED:", len(curvedrail_fmi._RELEASE_AT_EXIT), flush=True)
 """)
 
-_LIBCOSIM_HOST = textwrap.dedent("""
+_LIBCOSIM_HOST = _PROBE + textwrap.dedent("""
     import sys
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
@@ -101,12 +142,15 @@ def _check(results, kind):
     print(f"{kind}: exit codes {counts} over {len(codes)} fresh processes")
     bad = [(c, err) for c, _, err in results if c != 0]
     assert not bad, f"{kind}: exit codes {counts}; first failure:\n{bad[0][1]}"
-    # the fix engaged in every host: both FMUs' binaries registered for the release at exit
-    # (0 with CURVEDRAIL_PYTHONFMU_EXIT_FIX=0)
+    # the fix engaged in every host: our binaries registered for the release at exit, and none
+    # still holds its PyState when the C exit handlers start (the defect's precondition)
+    fix = os.environ.get("CURVEDRAIL_PYTHONFMU_EXIT_FIX") != "0"
+    probes = [out.split("PROBE:")[1].split("\n")[0].strip() for _, out, _ in results]
+    print(f"{kind}: {probes[0]} (first host)")
+    held = [p for p in probes if not p.endswith(" 0 with pyState still set")]
+    assert not held, f"{kind}: {len(held)} of {len(probes)} hosts: {held[0]}"
     released = {out.split("RELEASED:")[1].split()[0] for _, out, _ in results}
-    expect = "0" if os.environ.get("CURVEDRAIL_PYTHONFMU_EXIT_FIX") == "0" else "2"
-    assert released == {expect}, released
-
+    assert released == {"2" if fix else "0"}, released
 
 def test_plain_fmpy_hosts_exit_normally(tmp_path_factory):
     fmus = small_fmus(tmp_path_factory)

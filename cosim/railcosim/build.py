@@ -55,7 +55,9 @@ def build_fmu(model: str, config: dict, out_dir: Path, units: dict[str, str], no
         tmp = Path(tmp)
         cfg = tmp / f"{model}.json"
         cfg.write_text(json.dumps(config, indent=1))
-        files = [Path(curvedrail.__file__).parent, entry_script("curvedrail_fmi"), cfg]
+        req = tmp / "requirements.txt"
+        req.write_text(fmu_requirements())
+        files = [Path(curvedrail.__file__).parent, entry_script("curvedrail_fmi"), cfg, req]
         for name, src in (extra_resources or {}).items():
             dst = tmp / name
             if Path(src).is_dir():
@@ -70,6 +72,35 @@ def build_fmu(model: str, config: dict, out_dir: Path, units: dict[str, str], no
     _ensure_binaries(Path(fmu))
     postprocess_model_description(fmu, units, no_feedthrough, default_experiment)
     return Path(fmu)
+
+
+#: The Python packages the FMUs' code imports (curvedrail and pythonfmu travel inside the FMU).
+FMU_PACKAGES = ("numpy", "scipy", "numba")
+#: Their ranges if the project's metadata cannot be read (the same as pyproject.toml's).
+_FALLBACK_RANGES = {"numpy": ">=1.26,<3", "scipy": ">=1.11,<2", "numba": ">=0.59,<1"}
+
+
+def fmu_requirements() -> str:
+    """resources/requirements.txt of every FMU: the packages of :data:`FMU_PACKAGES` with the
+    project's own version ranges (pyproject.toml, read from the installed metadata), for
+    ``pythonfmu deploy -f X.fmu`` (which runs ``pip install -r`` on it) or ``pip install -r``."""
+    from importlib import metadata
+
+    ranges = dict(_FALLBACK_RANGES)
+    try:
+        for req in metadata.requires("curvedrail") or ():
+            spec = req.split(";")[0].strip()              # e.g. 'numpy<3,>=1.26'
+            for pkg in FMU_PACKAGES:
+                if spec.startswith(pkg) and not spec[len(pkg):len(pkg) + 1].isalnum():
+                    ranges[pkg] = ",".join(sorted(spec[len(pkg):].replace(" ", "").split(","), reverse=True))
+    except metadata.PackageNotFoundError:
+        pass
+    lines = ["# Python packages this FMU's Python code needs (CPython >= 3.11, 64-bit Linux or Windows).",
+             "# Install them into the Python environment of the host process:",
+             "#   pythonfmu deploy -f THIS.fmu      (or: pip install -r resources/requirements.txt)",
+             "# numba is optional: without it the FMU runs its numpy code (slower, same results).",
+             "# curvedrail and pythonfmu's Python part travel inside the FMU (resources/)."]
+    return "\n".join(lines + [f"{pkg}{ranges[pkg]}" for pkg in FMU_PACKAGES]) + "\n"
 
 
 def _ensure_binaries(fmu: Path):
@@ -458,9 +489,9 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
     p, n_cars = vehicle_parameters_from_case(case)
     extra = {}
     _roughness_file_resource(p, extra)
-    K = substeps_of(case)
+    K = substeps_of(case) if master_variables_of(case) else 0
     dt_rail = float(case.get("simulation", {}).get("dt_s", 1e-4))
-    dt = dt_rail * max(1, K)
+    dt = dt_rail * max(1, substeps_of(case))
     if K:
         from . import cases
         M = own_table_rows(cases.track_from(case).spacing, p["speed"], dt_rail)
@@ -483,3 +514,17 @@ def substeps_of(case: dict) -> int:
     if not (isinstance(K, int) and not isinstance(K, bool) and 0 <= K <= 16):
         raise cases.ParameterError(f"simulation.substeps = {K!r} is invalid: must be a whole number in [0, 16]")
     return K
+
+
+def master_variables_of(case: dict) -> bool:
+    """``[fmu] master_variables`` (default true): build the variables that only this project's
+    master uses: the substep interface (F_sub, u_sub, u_free_sub, C_sub, ... of simulation.substeps)
+    and the own-kernel tables (own.C[p,l] of the rail, rail_own.C[p,l] of the vehicle). False: FMUs
+    for other masters, without them (the rail steps any multiple of solver.dt with the force held
+    over the step; the variable counts are in docs/fmus.md)."""
+    from . import cases
+
+    value = case.get("fmu", {}).get("master_variables", True)
+    if not isinstance(value, bool):
+        raise cases.ParameterError(f"[fmu] master_variables = {value!r} is invalid: must be true or false")
+    return value

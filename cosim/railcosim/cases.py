@@ -89,7 +89,7 @@ def _element(label: str) -> tuple:
 CASE_KEYS: dict = {
     "": (Key("name", STRING), Key("description", STRING), Key("track", TABLE), Key("receptance", TABLE),
          Key("train", TABLE), Key("roughness", TABLE), Key("observation", TABLE), Key("simulation", TABLE),
-         Key("coupling", TABLE), Key("moving_load", TABLE), Key("sweep", TABLE, walk=False)),
+         Key("coupling", TABLE), Key("moving_load", TABLE), Key("sweep", TABLE, walk=False), Key("fmu", TABLE)),
     "track": (Key("kind", STRING, ("periodic", "finite")), Key("rail", (STRING, TABLE), core="track.rail"),
               Key("spacing_m", NUMBER, core="track.spacing_m"),
               Key("radius_m", (NUMBER, STRING), ("inf", "straight"), core="track.radius_m", inf_ok=True),
@@ -137,6 +137,7 @@ CASE_KEYS: dict = {
     "coupling": (Key("vehicle_fmu", STRING), Key("mapping", TABLE), Key("form", STRING, _forms),
                  Key("step_s", NUMBER)),
     "coupling.mapping": _mapping_keys,
+    "fmu": (Key("master_variables", BOOL),),        # build-fmus: railcosim.build.master_variables_of
     "moving_load": (Key("speed_m_per_s", NUMBER, core="speed_m_per_s"), Key("load_N", NUMBER, core="load_N"),
                     Key("receiver_m", NUMBER, core="receiver_m"), Key("load_frequency_Hz", NUMBER, core="load_frequency_Hz"),
                     Key("t_end_s", NUMBER, core="t_end_s"), Key("window_factor", NUMBER, core="window_factor"),

@@ -25,7 +25,8 @@ def build_fmus(case_name, out_dir: Path, ship_greens: bool = True, forms=None) -
         s0 = model.wheel_positions(cases.front_position(case))
         params = build.rail_parameters_from_case(case, s0)
         out["rail"] = build.build_rail_fmu(params, len(s0), out_dir, static_forces=model.static_wheel_loads(),
-                                           ship_greens=ship_greens, substeps=build.substeps_of(case))
+                                           ship_greens=ship_greens,
+                                           substeps=build.substeps_of(case) if build.master_variables_of(case) else 0)
         out["vehicle"] = build.build_vehicle_fmu(case, out_dir)
         out["ssp"] = ssp.write_ssp({"rail": out["rail"], "vehicle": out["vehicle"]}, Path(out_dir) / ssp.ARCHIVE, case)
     if "contact" in forms:
