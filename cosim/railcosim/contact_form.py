@@ -26,7 +26,7 @@ from pathlib import Path
 from . import build, cases
 from .fmi import Slave
 from .master import Connection, Master, Recorder
-from .results import write_csv, write_metadata
+from .results import write_csv, write_metadata, write_results
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 FILES = {"rail": "CurvedRailTrackContact.fmu", "vehicle": "MetroTrainContact.fmu"}
@@ -58,14 +58,23 @@ def steps_of(case: dict, step: float | None = None) -> tuple[float, float]:
     return dt, K * dt
 
 
-def ensure_contact_fmus(case: dict, fmu_dir: Path) -> dict[str, Path]:
-    """The case's contact-form FMUs in fmu_dir, built unless a build of the same case is there."""
+def ensure_contact_fmus(case: dict, fmu_dir: Path | None = None) -> dict[str, Path]:
+    """The case's contact-form FMUs: from the FMU cache (railcosim.fmu_cache), or, with
+    ``fmu_dir``, in that folder (built unless a build of the same case is there)."""
     from .simulate import _stamp
 
+    stamp = _stamp(case, ("CurvedRailTrackContact", "MetroTrainContact"))
+    if fmu_dir is None:
+        from . import ssp
+        from .fmu_cache import cached
+
+        def make(folder):
+            built = build.build_contact_fmus(case, folder)
+            return {**built, "ssp": ssp.write_ssp(built, Path(folder) / ssp.ARCHIVE_CONTACT, case)}
+        return cached("contact", stamp, make)
     fmu_dir = Path(fmu_dir)
     stamp_file = fmu_dir / "build-stamp-contact.txt"
     paths = {k: fmu_dir / f for k, f in FILES.items()}
-    stamp = _stamp(case, ("CurvedRailTrackContact", "MetroTrainContact"))
     if stamp_file.exists() and stamp_file.read_text().strip() == stamp and all(p.exists() for p in paths.values()):
         return paths
     built = build.build_contact_fmus(case, fmu_dir)
@@ -86,9 +95,9 @@ def master_for(rail: Slave, vehicle: Slave, algorithm: str, h: float) -> Master:
 
 def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = None, step: float | None = None,
                            duration: float | None = None, record_every: int | None = None, progress: bool = True,
-                           fmu_dir: Path | None = None):
+                           fmu_dir: Path | None = None, csv: bool = False):
     """``curvedrail simulate`` of the contact form: results, spectra and plots as the force form's."""
-    from .simulate import SimulationResult, _columns, default_duration, summarize, wall_split
+    from .simulate import SimulationResult, _columns, default_duration, summarize, unpack_dirs, wall_split
 
     sim = case.get("simulation", {})
     asked = algorithm
@@ -108,10 +117,13 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     T = float(duration or sim.get("duration_s") or 0.0) or default_duration(case)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = ensure_contact_fmus(case, Path(fmu_dir) if fmu_dir else out_dir / "fmus")
-    unpacked = out_dir / "fmus" / "unpacked"
-    rail = Slave.load("rail", paths["rail"], str(unpacked / "rail_contact"))
-    vehicle = Slave.load("vehicle", paths["vehicle"], str(unpacked / "vehicle_contact"))
+    paths = ensure_contact_fmus(case, Path(fmu_dir) if fmu_dir else None)
+    if not fmu_dir:
+        from .fmu_cache import link_into
+        link_into(paths, out_dir / "fmus")
+    unpack = unpack_dirs(paths, out_dir, "_contact")
+    rail = Slave.load("rail", paths["rail"], unpack["rail"])
+    vehicle = Slave.load("vehicle", paths["vehicle"], unpack["vehicle"])
     master = master_for(rail, vehicle, algorithm, h)
     n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
     every = int(record_every or sim.get("record_every", 1))
@@ -125,7 +137,7 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
     cols = _columns(recorder.result())
-    write_csv(out_dir / "results.csv", cols)
+    write_results(out_dir, cols, csv)
     (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
                                                  for line in master.slaves[name].log))
     summary = summarize(cols, case, h * every)

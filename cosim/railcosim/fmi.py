@@ -75,7 +75,11 @@ class Slave:
             unzip_dir = str(Path(unzip_dir).resolve())
         path = s.path
         s.md = read_model_description(str(path))
-        s.unzip_dir = str(extract(str(path), unzipdir=unzip_dir))
+        from .fmu_cache import UNPACKED
+        if unzip_dir is not None and (Path(unzip_dir) / UNPACKED).exists():   # unpacked once (fmu_cache)
+            s.unzip_dir = unzip_dir
+        else:
+            s.unzip_dir = str(extract(str(path), unzipdir=unzip_dir))
         lib = Path(s.unzip_dir) / "binaries" / _platform_dir() / (s.md.coSimulation.modelIdentifier + _library_suffix())
         if not lib.is_file():   # e.g. the archive was read while another process rewrote it: once more
             s.unzip_dir = str(extract(str(path), unzipdir=unzip_dir))

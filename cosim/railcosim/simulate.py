@@ -1,6 +1,7 @@
 """The ``simulate`` and ``demo`` jobs: build the FMUs if needed, co-simulate, write, post-process, plot.
 
-Result folder: ``results.csv`` (one row per recorded step, units in the column names),
+Result folder: ``results.h5`` (HDF5, one column per recorded variable, units in the names; also
+``results.csv`` with ``csv=True``, one row per recorded step; railcosim.results),
 ``results.json`` (case, versions, algorithm, step, timings, summary, and the error if the run
 stopped early), ``spectrum.csv`` (1/3-octave levels of the rail acceleration) and PNG plots.
 """
@@ -17,7 +18,7 @@ import numpy as np
 from . import build as _build, cases
 from .fmi import Slave
 from .master import ALGORITHMS as _MASTER_ALGORITHMS, Connection, Master, Recorder, SubstepRecorder
-from .results import write_csv, write_metadata
+from .results import write_csv, write_metadata, write_results
 
 #: the master's algorithms and the pipelined one (railcosim.pipelined)
 ALGORITHMS = _MASTER_ALGORITHMS + ("pipelined",)
@@ -89,19 +90,40 @@ def wall_split(wall: float, report, master) -> dict[str, float]:
     return out
 
 
-def ensure_fmus(case: dict, fmu_dir: Path) -> dict[str, Path]:
-    """The case's FMUs in fmu_dir, built unless a build of the same case and versions is there."""
+def ensure_fmus(case: dict, fmu_dir: Path | None = None) -> dict[str, Path]:
+    """The case's FMUs (force form): from the FMU cache (railcosim.fmu_cache; built there unless a
+    build of the same case, versions and sources is there), or, with ``fmu_dir``, in that folder
+    (built unless the same build is there)."""
     from .fmus import build_fmus
 
+    stamp = _stamp(case)
+    if fmu_dir is None:
+        from .fmu_cache import cached
+        got = cached("force", stamp, lambda d: build_fmus(case, d, forms=["force"]))
+        return {k: got[k] for k in ("rail", "vehicle", "ssp") if k in got}
     fmu_dir = Path(fmu_dir)
     stamp_file = fmu_dir / "build-stamp.txt"
     paths = {"rail": fmu_dir / "CurvedRailTrack.fmu", "vehicle": fmu_dir / "MetroTrain.fmu"}
-    stamp = _stamp(case)
     if stamp_file.exists() and stamp_file.read_text().strip() == stamp and all(p.exists() for p in paths.values()):
         return paths
     built = build_fmus(case, fmu_dir, forms=["force"])
     stamp_file.write_text(stamp)
     return {k: Path(built[k]) for k in paths}
+
+
+def unpack_dirs(paths: dict[str, Path], out_dir: Path, suffix: str = "") -> dict[str, str]:
+    """Where each FMU is unpacked: beside it once, for a cached build (railcosim.fmu_cache), else in
+    out_dir/fmus/unpacked/<name><suffix>."""
+    from . import fmu_cache
+
+    out = {}
+    for name in ("rail", "vehicle"):
+        p = Path(paths[name])
+        if p.parent.parent == fmu_cache.root():
+            out[name] = str(fmu_cache.unpacked(p))
+        else:
+            out[name] = str(Path(out_dir) / "fmus" / "unpacked" / f"{name}{suffix}")
+    return out
 
 
 def lattice_step(case: dict, h: float) -> float:
@@ -285,7 +307,8 @@ def _pipelined_substep_master(rail, vehicle, n, K, con, h, params):
 def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step: float | None = None,
                    duration: float | None = None, record_every: int | None = None, progress: bool = True,
                    fmu_dir: Path | None = None, interface: bool | None = None,
-                   rail_process: bool = True, substeps: int | None = None, form: str | None = None) -> SimulationResult:
+                   rail_process: bool = True, substeps: int | None = None, form: str | None = None,
+                   csv: bool = False) -> SimulationResult:
     """Co-simulate the case's rail and vehicle FMUs; write results, spectra and plots.
     ``step``: the rail's internal step (s, the model's time step), also the communication step
     unless ``substeps`` K > 0 (default: the case's simulation.substeps): then the communication
@@ -298,7 +321,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         case = {**case, "coupling": {**case.get("coupling", {}), "form": form}}
     if _build.form_of(case) == "contact":
         from .contact_form import run_contact_simulation
-        return run_contact_simulation(case, out_dir, algorithm, step, duration, record_every, progress, fmu_dir)
+        return run_contact_simulation(case, out_dir, algorithm, step, duration, record_every, progress, fmu_dir, csv)
     sim = dict(case.get("simulation", {}))
     asked = algorithm
     algorithm = algorithm or sim.get("algorithm", "gauss-seidel")
@@ -320,14 +343,17 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         T = cases.v.nonnegative("[simulation] duration_s", sim.get("duration_s", 0.0)) or default_duration(case)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = ensure_fmus(case, Path(fmu_dir) if fmu_dir else out_dir / "fmus")
+    paths = ensure_fmus(case, Path(fmu_dir) if fmu_dir else None)
+    if not fmu_dir:                                 # the cached build, linked into the result folder
+        from .fmu_cache import link_into
+        link_into(paths, out_dir / "fmus")
     own = case.get("coupling", {}).get("vehicle_fmu")
     if own:   # a vehicle FMU from elsewhere: it must carry the case's train geometry (wheel positions)
         paths["vehicle"] = Path(own)
         if not paths["vehicle"].is_file():
             raise cases.ParameterError(f"coupling.vehicle_fmu = {own!r} is invalid: no such file")
-    unpacked = out_dir / "fmus" / "unpacked"      # extracted here, not in a system temp folder
-    vehicle = Slave.load("vehicle", paths["vehicle"], str(unpacked / "vehicle"))
+    unpack = unpack_dirs(paths, out_dir)             # not in a system temp folder
+    vehicle = Slave.load("vehicle", paths["vehicle"], unpack["vehicle"])
     mapping = coupling_mapping(case, vehicle)
     use_interface = interface if interface is not None else bool(sim.get("interface", True))
     use_interface = use_interface and bool(mapping["interface_displacement"]) and bool(mapping["interface_compliance"])
@@ -341,9 +367,9 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                                            "interface_compliance, simulation.interface): ran 'gauss-seidel'") if x)
     if algorithm == "pipelined" and rail_process:   # the rail in its worker process (which extracts it)
         from .remote import RemoteSlave
-        rail = RemoteSlave.load("rail", paths["rail"], str(unpacked / "rail"))
+        rail = RemoteSlave.load("rail", paths["rail"], unpack["rail"])
     else:
-        rail = Slave.load("rail", paths["rail"], str(unpacked / "rail"))
+        rail = Slave.load("rail", paths["rail"], unpack["rail"])
     n = _n_wheels(rail)
     con = substep_connections(n, K) if K else connections(rail, vehicle, n, use_interface, mapping)
     params = vehicle_substep_parameters(vehicle, dt_rail) if use_interface else {}
@@ -378,7 +404,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
     cols = _columns(recorder.result())
-    write_csv(out_dir / "results.csv", cols)
+    write_results(out_dir, cols, csv)
     (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
                                                  for line in master.slaves[name].log))
     summary = summarize(cols, case, (dt_rail if K else h) * every)

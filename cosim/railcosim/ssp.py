@@ -207,7 +207,9 @@ def write_ssp(fmus: dict, path: Path, case: dict | None = None, step: float | No
                 ps = parameter_set(md, comp, values.get(comp))
                 ET.indent(ps)
                 z.writestr(f"resources/{comp}.ssv", ET.tostring(ps, encoding="UTF-8", xml_declaration=True))
-                z.write(fmus[comp], f"resources/{Path(fmus[comp]).name}")
+                # stored as they are: an FMU is a zip archive already (compressing it again costs
+                # seconds for 1 % of its size)
+                z.write(fmus[comp], f"resources/{Path(fmus[comp]).name}", compress_type=zipfile.ZIP_STORED)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp_ssp.replace(path)
     return path

@@ -1,0 +1,99 @@
+"""Built FMUs, reused across runs: a content-addressed cache beside the Green's functions.
+
+A build is named by what goes into it (``simulate._stamp``: the case's tables, the versions and the
+FMUs' source files) and lives in ``<cache>/fmus/<kind>-<stamp>/`` (``<cache>``: CURVEDRAIL_CACHE or
+~/.cache/curvedrail, as the Green's functions), with each FMU unpacked once beside it
+(``unpacked/<file stem>/``), which the master loads from without extracting again. A result folder
+gets hard links to the FMUs and the SSP archive (no copy; skipped where the file system has none).
+Builds are made in a temporary folder and renamed into place, so concurrent runs (sweep workers)
+never see half a build; the most recently used :data:`KEEP` builds are kept.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+import zipfile
+from pathlib import Path
+from typing import Callable
+
+#: Builds kept in the cache (the least recently used beyond this are removed).
+KEEP = 8
+#: Marker of a completely unpacked FMU (railcosim.fmi.Slave.load then does not extract it again).
+UNPACKED = ".unpacked-complete"
+
+
+def root() -> Path:
+    from curvedrail import greens
+
+    return greens.cache_dir() / "fmus"
+
+
+def cached(kind: str, stamp: str, build: Callable[[Path], dict]) -> dict[str, Path]:
+    """The build ``kind-stamp`` from the cache, made by ``build(folder)`` (returning name -> path
+    of the files it wrote into folder) if it is not there yet."""
+    folder = root() / f"{kind}-{stamp}"
+    index = folder / "build.json"
+    if not index.exists():
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        tmp = folder.parent / f".{folder.name}.{os.getpid()}.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        try:
+            built = build(tmp)
+            (tmp / "build.json").write_text(json.dumps({k: Path(v).name for k, v in built.items() if v is not None}))
+            try:
+                os.rename(tmp, folder)
+            except OSError:              # another process finished the same build first: use it
+                if not index.exists():
+                    raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        _prune(folder)
+    os.utime(index)                      # most recently used
+    return {k: folder / v for k, v in json.loads(index.read_text()).items()}
+
+
+def _prune(keep: Path):
+    builds = sorted((p for p in root().iterdir() if (p / "build.json").exists() and p != keep),
+                    key=lambda p: (p / "build.json").stat().st_mtime, reverse=True)
+    for old in builds[KEEP - 1:]:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def unpacked(fmu: Path) -> Path:
+    """The folder where the cached ``fmu`` is unpacked (once, atomically)."""
+    fmu = Path(fmu)
+    dst = fmu.parent / "unpacked" / fmu.stem
+    if not (dst / UNPACKED).exists():
+        tmp = dst.parent / f".{dst.name}.{os.getpid()}.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(tmp)
+        (tmp / UNPACKED).write_text(str(time.time()))
+        try:
+            os.rename(tmp, dst)
+        except OSError:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if not (dst / UNPACKED).exists():
+                raise
+    return dst
+
+
+def link_into(paths: dict[str, Path], folder: Path) -> dict[str, Path]:
+    """Hard links of the files in ``paths`` in ``folder`` (those the file system cannot link are
+    left out); returns name -> link."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for name, src in paths.items():
+        dst = folder / Path(src).name
+        try:
+            if dst.exists():
+                dst.unlink()
+            os.link(src, dst)
+            out[name] = dst
+        except OSError:
+            pass
+    return out
