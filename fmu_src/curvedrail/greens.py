@@ -44,7 +44,7 @@ from .field import expm_fast
 from .params import Track
 from .periodic import PeriodicTrack
 
-CACHE_VERSION = 3      # 3: observation kernels with their kinks (issue 16)
+CACHE_VERSION = 4      # 4: kernels with the shear-wave tail, observation kernels with their kinks (issue 16)
 
 
 def cache_dir() -> Path:
@@ -129,7 +129,7 @@ def _safe_power(lam: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float, tol: float = 1e-4,
                    memory_s: float = 0.25, n_xi: int = 16, f_max: float | None = None,
-                   chunk: int = 256, offsets=None, response: str = "contact") -> GreensTable:
+                   chunk: int = 256, offsets=None, response: str = "contact", shear_tail: bool = True) -> GreensTable:
     """Moving Green's function table for wheels at ``wheel_positions`` (m, at t = 0) moving at
     ``speed`` (m/s) with time step close to ``dt_target`` (s). See the module docstring.
 
@@ -139,6 +139,12 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     unit downward force: ``response='contact'`` tabulates the contact-point displacement (down)
     H_wF + y_j H_wT + y_i (H_φF + y_j H_φT), ``response='phi'`` the twist −(H_φF + y_j H_φT) at
     the shear centre (rad/N). Without offsets 'contact' is the vertical displacement.
+
+    ``shear_tail``: the kernels' part above the quadrature's upper frequency added from the rail's
+    high-frequency receptance (:func:`_wheel_shear_tail`; response 'contact' only, the vertical
+    force's own part), where that form holds (:func:`shear_tail_applies`). Without it the
+    quadrature leaves out a first-order error in δt (−0.17 % of the static deflection under a
+    wheel at δt = 1e-4 s on the metro track, −0.08 % with it; see docs/kinks.md).
     """
     if response not in ("contact", "phi"):
         raise v.ParameterError(f"response = {response!r} is invalid: must be 'contact' or 'phi'")
@@ -242,6 +248,8 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
                 out -= Pi[r] @ Yi[:, r, :]
             for k, (c, p, msel, jl) in enumerate(where[key]):
                 H[c, p, msel] += out[jl, k]
+    if response == "contact" and shear_tail and shear_tail_applies(track.rail, nw * df):
+        H += _wheel_shear_tail(track.rail, classes, dx, dt, n_mem, 2.0 * np.pi * nw * df)[:, None, :]
     # sign: the core's force is upward and w up; a downward force gives a downward deflection:
     # the same number, so K is "m of downward deflection per N of downward force". The twist of
     # a downward force is minus that of the upward unit force.
@@ -255,7 +263,8 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
 
 
 def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int = 16) -> np.ndarray:
-    """The part of the kernels h[m](r) (m/N, shape (len(r), n_mem)) above the quadrature's upper
+    """The part of the kernels h[m](r) (m/N, shape (len(r), n_mem); r (m): distances from the
+    source, one per row, or one per row and lag, shape (rows, n_mem)) above the quadrature's upper
     limit w_top (rad/s), from the high-frequency form of the rail's receptance: a point force
     sends shear waves both ways, H ≈ e^{−iω|r|/c*}/(iωZ), c* = c √(1 + iωτ), c = √(k_s G/ρ),
     Z = 2√(ρA k_s G A) (supports left out up there). For ωτ ≪ 1 the rail's damping τ is a Gaussian
@@ -269,22 +278,65 @@ def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int 
     This is what a quadrature up to the Nyquist frequency leaves out, and near the load it is not
     small: the shear kink (the jump 1/(k_s G A) of the slope of the deflection under a point load,
     at every frequency) is a response that does not decay with frequency, of which the quadrature
-    keeps half (see docs/kinks.md). The damping rounds the shear wave fronts (r = c mδt)."""
+    keeps half (see docs/kinks.md). The damping rounds the shear wave fronts (r = c mδt); its
+    amplitude factor 1/(1 + iωτ) is taken as the scale 1 − (2/π) arctan(w_top τ), exact for the
+    static kink. Lags ≥ 1 are lumped into lag 1 (their sum, the tail's quasi-static part and the
+    rest of the kink, kept): the fronts of this idealised non-dispersive shear wave are sharper than
+    the rail's above 5 kHz, and with them the observation point's 1/3-octave levels from 200 Hz to
+    2.5 kHz came out 0.2–1.6 dB above the exact moving-load solution, without them within 0.5 dB
+    up to 2 kHz (docs/kinks.md).
+    Used only where the quadrature reaches the shear-wave range (:func:`shear_tail_applies`)."""
     import scipy.special
 
     G, A, rho = rail.G, rail.A, rail.rho
     c = math.sqrt(rail.shear_coef * G / rho)
     Z = 2.0 * math.sqrt(rho * A * rail.shear_coef * G * A)
-    ar = np.abs(np.asarray(r, dtype=float))[:, None]
-    T = np.arange(n_mem + 1)[None, :] * dt - ar / c
-    sigma = np.sqrt(rail.damping_time * np.arange(n_mem + 1) * dt)[None, :]
-    xi, wt = np.polynomial.hermite_e.hermegauss(n_gauss) if rail.damping_time > 0.0 else (np.zeros(1), np.ones(1))
+    r = np.abs(np.asarray(r, dtype=float))
+    r = np.broadcast_to(r[:, None], (len(r), n_mem)) if r.ndim == 1 else r        # (rows, lags)
+    t = np.arange(n_mem + 1) * dt
+    sigma = np.sqrt(rail.damping_time * t)
+    xi, wt = np.polynomial.hermite_e.hermegauss(n_gauss)
     wt = wt / wt.sum()
-    F = np.zeros_like(T)
-    for x, g in zip(xi, wt):
-        Ts = np.abs(T + sigma * x)
-        F += g * (np.cos(w_top * Ts) / w_top - Ts * (0.5 * np.pi - scipy.special.sici(w_top * Ts)[0]))
-    return -(F[:, 1:] - F[:, :-1]) / (np.pi * Z)
+    out = np.zeros(r.shape)
+    for lo, sign in ((0, 1.0), (1, -1.0)):        # −[F(T_{m+1}) − F(T_m)]
+        T = t[None, lo:lo + n_mem] - r / c
+        for x, g in zip(xi, wt):
+            Ts = np.abs(T + sigma[None, lo:lo + n_mem] * x)
+            out += (sign * g) * (np.cos(w_top * Ts) / w_top - Ts * (0.5 * np.pi - scipy.special.sici(w_top * Ts)[0]))
+    # the rail's damping in the amplitude, 1/(k_s G* A) = 1/(k_s G A (1 + iωτ)): of the static kink
+    # the part above w_top is 1/2 − arctan(w_top τ)/π instead of 1/2
+    out *= (1.0 - 2.0 / np.pi * math.atan(w_top * rail.damping_time)) / (np.pi * Z)
+    if n_mem > 2:                 # lags >= 1 lumped into lag 1 (see the docstring)
+        out[:, 1] = out[:, 1:].sum(axis=1)
+        out[:, 2:] = 0.0
+    return out
+
+
+def shear_tail_applies(rail, f_top: float) -> bool:
+    """Whether the quadrature's upper frequency f_top (Hz) reaches the shear-wave range in which
+    :func:`_shear_wave_tail` holds: f_top ≥ f_s/2, f_s = √(k_s G A/(ρ I))/(2π) the cut-on of the
+    rail's second wave branch (4.9 kHz for CHN60: δt ≤ 2e-4 s). Below, the rail's receptance above
+    f_top is not yet the shear waves' (it is bending's), and the tail is left out."""
+    f_s = math.sqrt(rail.shear_coef * rail.G * rail.A / (rail.rho * rail.I)) / (2.0 * math.pi)
+    return f_top >= 0.5 * f_s
+
+
+def _wheel_shear_tail(rail, classes, dx: float, dt: float, n_mem: int, w_top: float) -> np.ndarray:
+    """:func:`_shear_wave_tail` of every pair class (rows) of :func:`compute_greens`: the receiver at
+    the end of step k + m, the load at the middle of step k, at x = (Δℓ + m + 1) δx + φ_i − φ_j − δx/2
+    from it. Lag 0 with the load where it is at the end of the step, δx/2 further: the lag-0 kernel
+    is the near field the shear waves have spread over within the step, a tent (δt − |x|/c)/Z about
+    the load (Z, c of :func:`_shear_wave_tail`) whose top follows the load; that tent is moved by δx/2."""
+    m = np.arange(n_mem)
+    x = np.array([(dl + m + 1) * dx + ph_i - ph_j - 0.5 * dx for (dl, ph_j, ph_i, _, _) in classes]).reshape(-1, n_mem)
+    out = _shear_wave_tail(rail, x, dt, n_mem, w_top)
+    c = math.sqrt(rail.shear_coef * rail.G / rail.rho)
+    Z = 2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A)
+
+    def tent(r):
+        return np.maximum(dt - np.abs(r) / c, 0.0) / Z
+    out[:, 0] += tent(x[:, 0] - 0.5 * dx) - tent(x[:, 0])
+    return out
 
 
 def _prune_length(track: Track, tol: float) -> float:
@@ -844,7 +896,8 @@ def _kink_positions(d: float, x_obs: float, L: float) -> np.ndarray:
 
 def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3, memory_s: float = 0.25,
                         n_per_bay: int = 32, chunk: int = 512, kinks: bool = True,
-                        shear_kink: bool = True, speed: float | None = None) -> ObservationTable:
+                        shear_kink: bool = True, speed: float | None = None,
+                        f_max: float | None = None) -> ObservationTable:
     """Fixed-receiver kernels at x_obs for sources within the static influence length.
 
     h[m](r) = (1/π) Re ∫ H(x_obs, x_obs − r; ω) Z(ω) e^{iωmδt} dω, Z = (e^{iωδt} − 1)/(iω): the
@@ -885,7 +938,7 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     r_all = np.concatenate([r, (rk[:, None] + eps * np.arange(-2, 3)[None, :]).ravel()])
     n_mem = int(math.ceil(memory_s / dt))
     df = 1.0 / (3.0 * n_mem * dt)
-    nw = int(math.ceil(0.5 / dt / df))
+    nw = int(math.ceil((0.5 / dt if f_max is None else v.positive("f_max_Hz", f_max)) / df))
     f = (np.arange(nw) + 0.5) * df
     m = np.arange(n_mem)
     K = np.zeros((len(r_all), n_mem))
@@ -899,10 +952,11 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
         if shift:
             K0 += np.real(pt.receptance(x_obs - r_all + shift, x_obs).T @ Z)
     w_top = 2.0 * np.pi * nw * df
+    shear_kink = shear_kink and shear_tail_applies(track.rail, nw * df)
     if shear_kink:
         K += _shear_wave_tail(track.rail, r_all, dt, n_mem, w_top)
     if shift:
-        K[:, 0] = K0 + _shear_wave_tail(track.rail, r_all - shift, dt, 1, w_top)[:, 0]
+        K[:, 0] = K0 + (_shear_wave_tail(track.rail, r_all - shift, dt, 1, w_top)[:, 0] if shear_kink else 0.0)
     # Taper over the outer metre of the influence range, so that a wheel entering or leaving it
     # switches on smoothly (an abrupt switch starts a transient near the pinned–pinned frequency).
     taper_len = min(1.0, 0.25 * L)
