@@ -10,6 +10,8 @@ Green's functions cached). With the pipelined algorithm (the default) the rail F
 worker process beside the master: its doStep and getReal/setReal are listed apart, and the
 master's rest includes waiting for it.
 Target (issue 6): real-time factor <= 1.
+``--end-to-end``: the demo command from its start to its last file, into a new folder and into the
+same folder again, with the split of the job (FMUs, co-simulation, results, spectra, plots).
 """
 import argparse
 import tempfile
@@ -60,11 +62,52 @@ def main(duration=None, step=None, algorithm=None, substeps=None):
           f"to compare runs)")
 
 
+def end_to_end(runs: int = 2):
+    """``curvedrail demo --out DIR`` as a user runs it, from the command's start to its exit: into a
+    new folder, then into the same folder again (warm caches: the first call of this function warms
+    them). Prints the wall time of each and its split from results.json (summary.job_split_s);
+    'start-up, imports and checks' is the rest (the interpreter, the imports, the input checks)."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).with_name("curvedrail")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "railcosim.cli"]
+    tmp = Path(tempfile.mkdtemp(prefix="bench_demo_e2e_"))
+    subprocess.run(cmd + ["demo", "--out", str(tmp / "warm"), "--no-progress"], check=True, capture_output=True,
+                   env=os.environ)
+    ref = machine_reference()
+    rows = []
+    for label, folder in [("new folder", tmp / "new")] + [("same folder again", tmp / "new")] * (runs - 1):
+        t0 = time.perf_counter()
+        subprocess.run(cmd + ["demo", "--out", str(folder), "--no-progress"], check=True, capture_output=True)
+        total = time.perf_counter() - t0
+        meta = json.loads((folder / "results.json").read_text())["summary"]
+        split = dict(meta["job_split_s"])
+        split = {"start-up, imports and checks": total - sum(split.values()), **split}
+        rows.append((label, total, split, meta["t_end_s"]))
+    for label, total, split, T in rows:
+        print(f"curvedrail demo --out DIR ({label}): {total:.1f} s from the command to its last file for {T:.2f} s "
+              f"simulated (ratio {total / T:.2f})")
+        for k, v in split.items():
+            print(f"  {k:36s} {v:6.2f} s")
+    size = (tmp / "new" / "results.h5").stat().st_size
+    print(f"  results.h5: {size / 1e6:.1f} MB; machine reference {ref:.2f} s (0.78 s when quiet)")
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("duration", type=float, nargs="?", default=None, help="simulated time (s); default: the demo's")
     ap.add_argument("--step", type=float, default=None, help="the rail's internal step (s); default: the case's 1e-4")
     ap.add_argument("--algorithm", default=None, help="coupling algorithm; default: the case's")
     ap.add_argument("--substeps", type=int, default=None, help="communication step in internal steps; default: the case's")
+    ap.add_argument("--end-to-end", action="store_true",
+                    help="time `curvedrail demo --out DIR` from the command to its last file, with its split")
     a = ap.parse_args()
-    main(a.duration, a.step, a.algorithm, a.substeps)
+    if a.end_to_end:
+        end_to_end()
+    else:
+        main(a.duration, a.step, a.algorithm, a.substeps)

@@ -36,7 +36,7 @@ STEP, DURATION = 5e-4, 0.25
 # speeds whose lattice step (spacing / (M V)) equals STEP: M = 100 and 90 steps per 0.625 m bay
 SPEEDS = [12.5, 0.625 / (90 * STEP)]
 PADS = [4.2e6, -1.0e6]          # the second is invalid: those points must fail, the others complete
-SWEEP = {"mode": "grid", "parameters": {"train.speed_m_per_s": SPEEDS, "track.support.pad.k_N_per_m": PADS}}
+SWEEP = {"mode": "grid", "histories": True, "parameters": {"train.speed_m_per_s": SPEEDS, "track.support.pad.k_N_per_m": PADS}}
 FIGS = ("a_peak_m_per_s2", "a_rms_m_per_s2", "a_level_dB", "F_peak_N", "F_min_N", "F_dyn_rms_N",
         "contact_lost_samples", "dominant_bands", "t_end_s")
 
@@ -46,6 +46,13 @@ def _case():
     case["train"].update({"cars": "T", "front_position_m": -1.0})
     case["roughness"] = {"type": "none", "seed": 1}
     return case
+
+
+def _same_results(a, b) -> bool:
+    """Whether two run folders hold the same result columns, bit for bit."""
+    from railcosim.results import read_results
+    ra, rb = read_results(a), read_results(b)
+    return list(ra) == list(rb) and all(np.array_equal(ra[k], rb[k]) for k in ra)
 
 
 def _read_csv(path):
@@ -108,7 +115,7 @@ def test_failed_point_is_reported_and_the_others_complete(runs):
             if bad:
                 assert "pad.k" in r["error"] and "invalid" in r["error"]
             else:
-                assert r["error"] is None and (Path(res.out_dir) / "points" / r["key"] / "results.csv").exists()
+                assert r["error"] is None and (Path(res.out_dir) / "points" / r["key"] / "results.h5").exists()
         head, rows = _read_csv(res.out_dir / "summary.csv")
         assert len(rows) == 4 and {"status", "error", "wall_s", "a_peak_m_per_s2", "F_dyn_rms_N"} <= set(head)
         assert any(h.startswith("L_a_") and h.endswith("_Hz_dB") for h in head)
@@ -133,8 +140,9 @@ def test_one_and_two_workers_give_identical_results(runs):
         sa, sb = (json.loads((res.out_dir / "points" / a["key"] / "point.json").read_text())["summary"] for res in (r1, r2))
         for k in FIGS:
             assert sa[k] == sb[k], k
-        for f in ("results.csv", "spectrum.csv"):
-            assert (r1.out_dir / "points" / a["key"] / f).read_bytes() == (r2.out_dir / "points" / b["key"] / f).read_bytes()
+        assert (r1.out_dir / "points" / a["key"] / "spectrum.csv").read_bytes() == \
+            (r2.out_dir / "points" / b["key"] / "spectrum.csv").read_bytes()
+        assert _same_results(r1.out_dir / "points" / a["key"], r2.out_dir / "points" / b["key"])
     assert len({r["pid"] for r in r2.records}) == 2   # two worker processes did run points
 
 
@@ -167,8 +175,7 @@ def test_speed_points_reproduce_single_runs(runs, tmp_path):
         single = json.loads((out / "results.json").read_text())["summary"]
         for k in FIGS:
             assert r["summary"][k] == single[k], k
-        got = _read_csv(res.out_dir / "points" / r["key"] / "results.csv")
-        assert got == _read_csv(tmp_path / r["key"] / "results.csv")
+        assert _same_results(res.out_dir / "points" / r["key"], tmp_path / r["key"])
 
 
 def test_tables_are_the_ones_the_rail_core_looks_up(runs, monkeypatch):

@@ -28,6 +28,7 @@ from curvedrail.monolithic import MonolithicSolver  # noqa: E402
 from curvedrail.track_model import TrackUnderTrain  # noqa: E402
 from curvedrail.vehicle import VehicleModel, metro_car  # noqa: E402
 from railcosim import build, cases  # noqa: E402
+from railcosim.results import read_results  # noqa: E402
 from railcosim.simulate import run_simulation  # noqa: E402
 
 V = 50.0 / 3.6
@@ -41,11 +42,10 @@ def _case(cars="T", roughness=None, dt=1e-4, duration=0.2, front=-12.0):
     return case
 
 
-def _read_csv(path):
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    head, data = rows[0], np.array(rows[1:], float) if len(rows) > 1 else np.zeros((0, len(rows[0])))
-    return {h: data[:, j] for j, h in enumerate(head)}
+def _same_results(a, b) -> bool:
+    """Whether two run folders hold the same result columns, bit for bit."""
+    ra, rb = read_results(a), read_results(b)
+    return list(ra) == list(rb) and all(np.array_equal(ra[k], rb[k]) for k in ra)
 
 
 def _monolithic(case, n_steps):
@@ -154,7 +154,7 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
     # same linear algebra in another order, equal to round-off (bound 1e-9; measured ~1e-13).
     # The rail's recorded outputs are its own (not the promises made to the vehicle): within
     # 1e-3 of Gauss-Seidel's. With the rail in this process (the same arithmetic, sequentially)
-    # results.csv is identical.
+    # the results are identical.
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
     fmus = tmp_path / "fmus"
     pipe = run_simulation(case, tmp_path / "pipe", progress=False, algorithm="pipelined", fmu_dir=fmus, substeps=K)
@@ -176,7 +176,7 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
     local = run_simulation(case, tmp_path / "local", progress=False, algorithm="pipelined", fmu_dir=fmus,
                            rail_process=False, substeps=K)
     assert local.report.error is None
-    assert (tmp_path / "local" / "results.csv").read_text() == (tmp_path / "pipe" / "results.csv").read_text()
+    assert _same_results(tmp_path / "local", tmp_path / "pipe")
     split = pipe.summary["wall_split_s"]
     assert split["rail.doStep (worker process, in parallel)"] > 0
 
@@ -186,7 +186,7 @@ def test_own_kernel_table_gives_the_compliances_sent_every_step(tmp_path, monkey
     # the vehicle builds C_sub of every step from it (track_model.own_compliance_lookup). Reference:
     # the same run with C_sub_next read from the rail and sent to the vehicle every step (what
     # the master does when either FMU lacks the table): the lookup gives the same numbers, so
-    # results.csv is identical, and the rail's own.* are as the engine's table says.
+    # the results are identical, and the rail's own.* are as the engine's table says.
     from railcosim import simulate
 
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.05)
@@ -197,7 +197,7 @@ def test_own_kernel_table_gives_the_compliances_sent_every_step(tmp_path, monkey
     sent = run_simulation(case, tmp_path / "sent", progress=False, algorithm="pipelined", fmu_dir=fmus)
     assert own.summary["own_kernel_table"] and not sent.summary["own_kernel_table"]
     assert own.report.error is None and sent.report.error is None
-    assert (tmp_path / "own" / "results.csv").read_text() == (tmp_path / "sent" / "results.csv").read_text()
+    assert _same_results(tmp_path / "own", tmp_path / "sent")
     # the table's calculated parameters are declared as FMI 2.0 wants (InitialUnknowns): fmpy's validator
     from fmpy.validation import validate_fmu
 
@@ -249,7 +249,7 @@ def test_relative_output_folder_and_a_failed_instantiation(tmp_path, monkeypatch
     case = _case(dt=1e-4, duration=0.003)
     res = run_simulation(case, "out/run", progress=False, fmu_dir="out/fmus")
     assert res.report.error is None and res.summary["algorithm"] == "pipelined"
-    assert (tmp_path / "out" / "run" / "results.csv").is_file()
+    assert (tmp_path / "out" / "run" / "results.h5").is_file()
     s = Slave.load("rail", "out/fmus/CurvedRailTrack.fmu", "out/unz")
     assert Path(s.unzip_dir).is_absolute()
     s.fmu = FMU2Slave(guid=s.md.guid, unzipDirectory=s.unzip_dir, modelIdentifier=s.md.coSimulation.modelIdentifier)
@@ -294,7 +294,7 @@ def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, mon
     # that FMU (Slave.group_reads), and the FMUs answer from precomputed (list, index) plans
     # (curvedrail_fmi.ModelSlave). Reference: the same run with one getReal per connection and
     # per recorded group, and every value through its own getter (the plans disabled). Same
-    # FMUs, same arithmetic: results.csv must be identical, bit for bit.
+    # FMUs, same arithmetic: the results must be identical, bit for bit.
     from railcosim.fmi import Slave
 
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.032)   # whole steps of 8e-4 s
@@ -303,10 +303,8 @@ def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, mon
     monkeypatch.setattr(Slave, "group_reads", lambda self, ref_lists: None)
     monkeypatch.setenv("CURVEDRAIL_FMI_PLANS", "0")
     run_simulation(case, tmp_path / "single", progress=False)
-    a = (tmp_path / "grouped" / "results.csv").read_text()
-    b = (tmp_path / "single" / "results.csv").read_text()
-    assert len(a.splitlines()) == int(round(0.032 / 1e-4)) + 2
-    assert a == b
+    assert len(read_results(tmp_path / "grouped")["time_s"]) == int(round(0.032 / 1e-4)) + 1
+    assert _same_results(tmp_path / "grouped", tmp_path / "single")
 
 
 def test_failure_mid_run_leaves_readable_partial_result(tmp_path):
@@ -338,7 +336,7 @@ def test_failure_mid_run_leaves_readable_partial_result(tmp_path):
     H, K = res.summary["step_s"], max(res.summary["substeps"], 1)
     assert H == pytest.approx(K * h)
     assert t_wall - H - 1e-9 <= rep.failed_time <= t_wall + H + 1e-9
-    cols = _read_csv(tmp_path / "run" / "results.csv")
+    cols = read_results(tmp_path / "run")
     t = cols["time_s"]
     assert len(t) == K * rep.steps + 1                     # t = 0 and every internal step of every completed step
     np.testing.assert_allclose(np.diff(t), h, rtol=1e-9)
@@ -368,7 +366,7 @@ def test_nan_in_roughness_file_fails_initialisation_cleanly(tmp_path):
     assert "fmi2ExitInitializationMode" in rep.error and "roughness_m" in rep.error and "nan" in rep.error
     meta = json.loads((tmp_path / "run" / "results.json").read_text())
     assert meta["failed_fmu"] == "vehicle" and meta["error"] == rep.error
-    assert (tmp_path / "run" / "results.csv").read_text().startswith("time_s,")
+    assert list(read_results(tmp_path / "run"))[0] == "time_s"
 
 
 def test_two_car_passby_one_signature_per_car(tmp_path):

@@ -10,6 +10,7 @@ never see half a build; the most recently used :data:`KEEP` builds are kept.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -37,26 +38,41 @@ def cached(kind: str, stamp: str, build: Callable[[Path], dict]) -> dict[str, Pa
     index = folder / "build.json"
     if not index.exists():
         folder.parent.mkdir(parents=True, exist_ok=True)
-        tmp = folder.parent / f".{folder.name}.{os.getpid()}.tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir()
-        try:
-            built = build(tmp)
-            (tmp / "build.json").write_text(json.dumps({k: Path(v).name for k, v in built.items() if v is not None}))
-            try:
-                os.rename(tmp, folder)
-            except OSError:              # another process finished the same build first: use it
-                if not index.exists():
-                    raise
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
+        with _lock(folder.parent / f".{folder.name}.lock"):    # one build at a time (sweep workers)
+            if not index.exists():
+                _build_into(folder, build)
         _prune(folder)
     os.utime(index)                      # most recently used
     return {k: folder / v for k, v in json.loads(index.read_text()).items()}
 
 
+@contextlib.contextmanager
+def _lock(path: Path):
+    import fcntl
+
+    with open(path, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _build_into(folder: Path, build):
+    """``build`` into a temporary folder beside ``folder``, then renamed into place."""
+    tmp = folder.parent / f".{folder.name}.{os.getpid()}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        built = build(tmp)
+        (tmp / "build.json").write_text(json.dumps({k: Path(v).name for k, v in built.items() if v is not None}))
+        os.rename(tmp, folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def _prune(keep: Path):
-    builds = sorted((p for p in root().iterdir() if (p / "build.json").exists() and p != keep),
+    builds = sorted((p for p in root().iterdir() if p.is_dir() and (p / "build.json").exists() and p != keep),
                     key=lambda p: (p / "build.json").stat().st_mtime, reverse=True)
     for old in builds[KEEP - 1:]:
         shutil.rmtree(old, ignore_errors=True)

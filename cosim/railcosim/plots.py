@@ -15,6 +15,41 @@ def _plt():
     return plt
 
 
+#: Points drawn per line at most: the signals are decimated to their min/max envelope per pixel
+#: column for drawing only (the analysis always uses every sample).
+DRAW_POINTS = 4000
+
+
+def _edges(length: int, bins: int) -> np.ndarray:
+    return np.linspace(0, length, bins + 1).astype(np.intp)[:-1]
+
+
+def envelope(t: np.ndarray, *ys: np.ndarray, n: int = DRAW_POINTS):
+    """(t, y1, y2, ...) for drawing: each signal's minimum and maximum over n/2 bins of (nearly)
+    equal length, every sample in one bin (the peaks stay), or the signals as they are when short."""
+    t = np.asarray(t)
+    if len(t) <= n:
+        return (t, *ys)
+    idx = _edges(len(t), n // 2)
+    tm = np.add.reduceat(t, idx) / np.diff(np.r_[idx, len(t)])
+    out = [np.repeat(tm, 2)]
+    for y in ys:
+        y = np.asarray(y)
+        lo, hi = np.minimum.reduceat(y, idx), np.maximum.reduceat(y, idx)
+        out.append(np.c_[lo, hi].ravel())
+    return tuple(out)
+
+
+def band(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, n: int = DRAW_POINTS):
+    """(t, lo, hi) for drawing a band: the minimum of lo and the maximum of hi over n bins."""
+    t = np.asarray(t)
+    if len(t) <= n:
+        return t, lo, hi
+    idx = _edges(len(t), n)
+    return (np.add.reduceat(t, idx) / np.diff(np.r_[idx, len(t)]), np.minimum.reduceat(np.asarray(lo), idx),
+            np.maximum.reduceat(np.asarray(hi), idx))
+
+
 def car_passing_times(case: dict) -> np.ndarray:
     """Times (s) at which the centre of each car passes the observation point."""
     from curvedrail.vehicle import VehicleModel
@@ -33,14 +68,14 @@ def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict)
     paths = []
     # 1. rail acceleration at the observation point, one signature per car
     fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    ax[0].plot(t, cols["obs_a_m_per_s2"], lw=0.6)
+    ax[0].plot(*envelope(t, cols["obs_a_m_per_s2"]), lw=0.6)
     ax[0].set_ylabel("rail acceleration (m/s²)")
     for k, tc in enumerate(car_passing_times(case)):
         ax[0].axvline(tc, color="k", alpha=0.25, lw=0.8)
         ax[0].text(tc, ax[0].get_ylim()[1] * 0.9, f"car {k + 1}", ha="center", fontsize=8)
     ax[0].set_title(f"{case.get('name')}: vertical rail acceleration at s = "
                     f"{case.get('observation', {}).get('position_m', 0.0)} m (positive down)", fontsize=10)
-    ax[1].plot(t, cols["obs_u_m"] * 1e3, lw=0.8)
+    ax[1].plot(*envelope(t, cols["obs_u_m"] * 1e3), lw=0.8)
     ax[1].set_ylabel("rail displacement (mm)")
     ax[1].set_xlabel("time (s)")
     for a in ax:
@@ -72,12 +107,13 @@ def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict)
         arr = np.array(list(F.values()))
         for k, (name, v) in enumerate(F.items()):
             if k < 4:
-                ax[0].plot(t, v / 1e3, lw=0.6, label=f"wheel {name.split('_')[2]}")
+                ax[0].plot(*envelope(t, v / 1e3), lw=0.6, label=f"wheel {name.split('_')[2]}")
         ax[0].legend(fontsize=8, ncol=4)
         ax[0].set_ylabel("contact force (kN)")
         ax[0].set_title("Contact forces: first car (top), all wheels min/mean/max (bottom)", fontsize=10)
-        ax[1].fill_between(t, arr.min(0) / 1e3, arr.max(0) / 1e3, alpha=0.3)
-        ax[1].plot(t, arr.mean(0) / 1e3, lw=0.8)
+        te, lo, hi = band(t, arr.min(0) / 1e3, arr.max(0) / 1e3)
+        ax[1].fill_between(te, lo, hi, alpha=0.3)
+        ax[1].plot(*envelope(t, arr.mean(0) / 1e3), lw=0.8)
         ax[1].set_ylabel("contact force (kN)")
         ax[1].set_xlabel("time (s)")
         for a in ax:

@@ -308,14 +308,16 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                    duration: float | None = None, record_every: int | None = None, progress: bool = True,
                    fmu_dir: Path | None = None, interface: bool | None = None,
                    rail_process: bool = True, substeps: int | None = None, form: str | None = None,
-                   csv: bool = False) -> SimulationResult:
+                   csv: bool = False, histories: bool = True, link_fmus: bool = True) -> SimulationResult:
     """Co-simulate the case's rail and vehicle FMUs; write results, spectra and plots.
     ``step``: the rail's internal step (s, the model's time step), also the communication step
     unless ``substeps`` K > 0 (default: the case's simulation.substeps): then the communication
     step is K internal steps, coupled through the substep interface model.
     ``rail_process``: with the pipelined algorithm, run the rail FMU in a worker process (else in
     this one, sequentially: the same numbers). ``form``: 'force' or 'contact' (default: the case's
-    coupling.form; the contact form runs in railcosim.contact_form)."""
+    coupling.form; the contact form runs in railcosim.contact_form). ``csv``: results.csv besides
+    results.h5; ``histories`` False: neither, nor the plots (results.json and spectrum.csv only);
+    ``link_fmus``: hard links to the cached FMUs in out_dir/fmus."""
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
     if form is not None:
         case = {**case, "coupling": {**case.get("coupling", {}), "form": form}}
@@ -343,8 +345,10 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         T = cases.v.nonnegative("[simulation] duration_s", sim.get("duration_s", 0.0)) or default_duration(case)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    job = {}                                        # wall time of the job's phases (s)
+    tick = time.perf_counter()
     paths = ensure_fmus(case, Path(fmu_dir) if fmu_dir else None)
-    if not fmu_dir:                                 # the cached build, linked into the result folder
+    if not fmu_dir and link_fmus:                   # the cached build, linked into the result folder
         from .fmu_cache import link_into
         link_into(paths, out_dir / "fmus")
     own = case.get("coupling", {}).get("vehicle_fmu")
@@ -401,12 +405,18 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     else:
         recorder = Recorder(rec_vars, every)
     t0 = time.perf_counter()
+    job["FMUs (build or cache) and loading"] = t0 - tick
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
+    job["co-simulation"] = wall
+    tick = time.perf_counter()
     cols = _columns(recorder.result())
-    write_results(out_dir, cols, csv)
+    if histories:
+        write_results(out_dir, cols, csv)
     (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
                                                  for line in master.slaves[name].log))
+    job["results"] = time.perf_counter() - tick
+    tick = time.perf_counter()
     summary = summarize(cols, case, (dt_rail if K else h) * every)
     if note:
         summary["algorithm_note"] = note
@@ -418,18 +428,27 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     bands = summary.pop("_bands")
     if bands is not None:
         write_csv(out_dir / "spectrum.csv", bands.columns())
-    write_metadata(out_dir / "results.json", case,
-                   {"job": "simulate", "algorithm": algorithm, "step_s": h, "step_requested_s": h_asked,
-                    "substeps": K, "rail_step_s": dt_rail,
-                    "duration_s": T, "record_every": every,
-                    "interface_model": use_interface, "fmus": {k: str(v) for k, v in paths.items()}},
-                   summary=summary, error=report.error, failed_fmu=report.failed_fmu,
-                   failed_time_s=report.failed_time, steps=report.steps)
-    try:
-        from .plots import plot_simulation
-        plot_simulation(out_dir, cols, summary, bands, case)
-    except Exception as exc:  # a plotting problem must not lose the results
-        summary["plot_error"] = repr(exc)
+    job["spectra and summary"] = time.perf_counter() - tick
+    summary["job_split_s"] = job
+
+    def metadata():
+        write_metadata(out_dir / "results.json", case,
+                       {"job": "simulate", "algorithm": algorithm, "step_s": h, "step_requested_s": h_asked,
+                        "substeps": K, "rail_step_s": dt_rail,
+                        "duration_s": T, "record_every": every,
+                        "interface_model": use_interface, "fmus": {k: str(v) for k, v in paths.items()}},
+                       summary=summary, error=report.error, failed_fmu=report.failed_fmu,
+                       failed_time_s=report.failed_time, steps=report.steps)
+    metadata()                                       # the results are out before any plotting
+    if histories:
+        tick = time.perf_counter()
+        try:
+            from .plots import plot_simulation
+            plot_simulation(out_dir, cols, summary, bands, case)
+        except Exception as exc:  # a plotting problem must not lose the results
+            summary["plot_error"] = repr(exc)
+        job["plots"] = time.perf_counter() - tick
+        metadata()
     return SimulationResult(out_dir, cols, summary, report)
 
 

@@ -146,9 +146,12 @@ def parse_sweep(spec: dict, case: dict) -> Sweep:
     """The validated Sweep of a [sweep] table (``spec``) for the base ``case``."""
     if "sweep" in spec and isinstance(spec["sweep"], dict):
         spec = spec["sweep"]
-    unknown = set(spec) - {"mode", "parameters", "seeds"}
+    unknown = set(spec) - {"mode", "parameters", "seeds", "histories"}
     if unknown:
-        raise ParameterError(f"sweep.{sorted(unknown)[0]} is invalid: the [sweep] table has mode, seeds and parameters")
+        raise ParameterError(f"sweep.{sorted(unknown)[0]} is invalid: the [sweep] table has mode, seeds, histories "
+                             f"and parameters")
+    if not isinstance(spec.get("histories", False), bool):
+        raise ParameterError(f"sweep.histories = {spec['histories']!r} is invalid: must be true or false")
     mode = spec.get("mode", "grid")
     if mode not in MODES:
         raise ParameterError(f"sweep.mode = {mode!r} is invalid: must be one of {MODES}")
@@ -309,10 +312,12 @@ def run_point(point: dict, *tables) -> dict:
         with contextlib.ExitStack() as stack:
             for name in missing:
                 stack.enter_context(table_lock(cache, name))
-            ensure_fmus(case, out / "fmus")
+            ensure_fmus(case)            # the FMU cache: points with the same FMUs build them once
         # rail_process=False: the sweep already keeps every core busy with points, so the pipelined
-        # algorithm runs its two FMUs in this process (sequentially: the same numbers)
-        res = run_simulation(case, out, progress=False, fmu_dir=out / "fmus", rail_process=False)
+        # algorithm runs its two FMUs in this process (sequentially: the same numbers). Without
+        # [sweep] histories = true a point keeps what its summary needs: results.json, spectrum.csv
+        res = run_simulation(case, out, progress=False, rail_process=False, histories=point.get("histories", False),
+                             link_fmus=False)
         summary = {k: v for k, v in res.summary.items()}
         rec["summary"] = summary
         if res.report.error:
@@ -458,7 +463,8 @@ def run_sweep(case_name, out_dir: Path, sweep: dict | Path | None = None, worker
     for i, params in enumerate(sw.points()):
         pc = point_case(case, params, settings)
         key = point_key(pc)
-        pt = {"index": i, "key": key, "params": params, "case": pc, "dir": str(out_dir / "points" / key)}
+        pt = {"index": i, "key": key, "params": params, "case": pc, "dir": str(out_dir / "points" / key),
+              "histories": bool(spec.get("sweep", spec).get("histories", False))}
         try:
             pt["tables"] = table_specs(pc)
         except Exception:   # an invalid point: it runs anyway and fails with its own error in the worker
