@@ -25,11 +25,13 @@ repository).
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import io
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -172,12 +174,12 @@ def case_files(draw, name):
         paths = _paths(case)
         if action == "set" and paths:
             path = draw(st.sampled_from(paths))
-            _set(case, path, draw(VALUES))
+            _set(case, path, copy.deepcopy(draw(VALUES)))     # values are shared between examples: copies
         elif action == "delete" and paths:
             path = draw(st.sampled_from(paths))
             _delete(case, path)
         elif action == "add":
-            _set(case, draw(st.sampled_from(EXTRA_KEYS)), draw(VALUES))
+            _set(case, draw(st.sampled_from(EXTRA_KEYS)), copy.deepcopy(draw(VALUES)))
         elif action == "roughness":
             case["roughness"] = {"type": "file", "file": draw(st.sampled_from(["rough.csv", "missing.csv", "",
                                                                                "bad.csv", "/no/such/rough.csv"]))}
@@ -287,11 +289,26 @@ def check_property(command, case, argv):
         else:
             assert command == "receptance", text
             meta = json.loads(out.with_suffix(".json").read_text())
-            assert "nan" not in json.dumps(meta).lower(), meta
-            assert "nan" not in stdout.lower(), stdout
+            assert all(math.isfinite(x) for x in _numbers(meta)), meta
+            assert not NAN.search(stdout), stdout
             with out.open() as fh:
                 rows = list(csv.reader(fh))
-            assert len(rows) > 2 and not any("nan" in c.lower() for r in rows[1:] for c in r), rows[:3]
+            assert len(rows) > 2 and all(math.isfinite(float(c)) for r in rows[1:] for c in r), rows[:3]
+
+
+NAN = re.compile(r"\b(nan|inf|infinity)\b", re.IGNORECASE)
+
+
+def _numbers(x):
+    """Every float in a JSON document (NaN and Infinity are what json writes for them)."""
+    if isinstance(x, float):
+        yield x
+    elif isinstance(x, dict):
+        for v in x.values():
+            yield from _numbers(v)
+    elif isinstance(x, list):
+        for v in x:
+            yield from _numbers(v)
 
 
 @SETTINGS
@@ -328,12 +345,13 @@ def test_moving_load_property(case, argv):
 def sweep_cases(draw):
     case = draw(case_files("metro_r400"))
     if draw(st.sampled_from([True, True, True, False])):
-        values = draw(st.lists(st.one_of(VALUES, st.sampled_from([12.5, 13.0, 4.2e6, 0.3])), min_size=1, max_size=3))
+        values = copy.deepcopy(draw(st.lists(st.one_of(VALUES, st.sampled_from([12.5, 13.0, 4.2e6, 0.3])),
+                                             min_size=1, max_size=3)))
         name = draw(st.sampled_from(["train.speed_m_per_s", "track.support.pad.k_N_per_m", "train.sped",
                                      "simulation.dt_s", "observation.position_m"]))
         case["sweep"] = {"mode": draw(st.sampled_from(["grid", "grid", "zip", "random"])), "parameters": {name: values}}
         if draw(st.booleans()):
-            case["sweep"]["seeds"] = draw(st.sampled_from([2, 0, -1, 10**9, [1, 2], [True], "x"]))
+            case["sweep"]["seeds"] = copy.deepcopy(draw(st.sampled_from([2, 0, -1, 10**9, [1, 2], [True], "x"])))
         if draw(st.booleans()):
             case["sweep"]["parameters"]["track.spacing_m"] = {"start": draw(VALUES), "stop": 0.7,
                                                               "num": draw(st.sampled_from([0, 2, 10**9, 2.5]))}

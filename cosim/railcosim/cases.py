@@ -46,6 +46,14 @@ class Key:
     core: tuple | str = ()
     inf_ok: bool = False
     walk: bool = True
+    limits: tuple = (None, None)
+
+
+#: What the ``limits`` of CASE_KEYS are: the range in which the models are known to compute
+#: soundly (receptances finite, matrices not singular; probed decade by decade on the shipped
+#: cases), wider than any rail, pad, sleeper or girder, where the core's own rule is open-ended
+#: (E_Pa > 0, say). Checked after the core's rules (check_limits).
+SOUND = "the range the track models are checked for"
 
 
 def _roughness_types():
@@ -80,8 +88,10 @@ def _end_conditions():
 
 def _element(label: str) -> tuple:
     return (Key("model", STRING, lambda: tuple(sorted(P.PAD_MODELS))),
-            Key("k_N_per_m", NUMBER, core=f"{label}.k_N_per_m"), Key("c_Ns_per_m", NUMBER, core=f"{label}.c_Ns_per_m"),
-            Key("eta_max", NUMBER, core=f"{label}.eta_max"), Key("f_peak_Hz", NUMBER, core=f"{label}.f_peak_Hz"),
+            Key("k_N_per_m", NUMBER, core=f"{label}.k_N_per_m", limits=(None, 1e12)),
+            Key("c_Ns_per_m", NUMBER, core=f"{label}.c_Ns_per_m", limits=(None, 1e8)),
+            Key("eta_max", NUMBER, core=f"{label}.eta_max"),
+            Key("f_peak_Hz", NUMBER, core=f"{label}.f_peak_Hz", limits=(1e-3, 1e5)),
             Key("eta", NUMBER, core=f"{label}.eta"))
 
 
@@ -91,25 +101,29 @@ CASE_KEYS: dict = {
          Key("train", TABLE), Key("roughness", TABLE), Key("observation", TABLE), Key("simulation", TABLE),
          Key("coupling", TABLE), Key("moving_load", TABLE), Key("sweep", TABLE, walk=False), Key("fmu", TABLE)),
     "track": (Key("kind", STRING, ("periodic", "finite")), Key("rail", (STRING, TABLE), core="track.rail"),
-              Key("spacing_m", NUMBER, core="track.spacing_m"),
+              Key("spacing_m", NUMBER, core="track.spacing_m", limits=(0.05, 100.0)),
               Key("radius_m", (NUMBER, STRING), ("inf", "straight"), core="track.radius_m", inf_ok=True),
               Key("rail_loss_factor", NUMBER, core="rail.loss_factor"),
-              Key("rail_loss_frequency_Hz", NUMBER, core="rail.loss_frequency_Hz"),
-              Key("support", TABLE), Key("length_m", NUMBER, core="beam.length_m"),
+              Key("rail_loss_frequency_Hz", NUMBER, core="rail.loss_frequency_Hz", limits=(1.0, 1e5)),
+              Key("support", TABLE), Key("length_m", NUMBER, core="beam.length_m", limits=(None, 1e4)),
               Key("left", STRING, _end_conditions, core="beam.left"),
               Key("right", STRING, _end_conditions, core="beam.right")),
-    "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E_Pa"), Key("nu", NUMBER, core="rail.nu"),
-                   Key("rho_kg_per_m3", NUMBER, core="rail.rho_kg_per_m3"), Key("A_m2", NUMBER, core="rail.A_m2"),
-                   Key("I_m4", NUMBER, core="rail.I_m4"), Key("I_lat_m4", NUMBER, core="rail.I_lat_m4"),
-                   Key("J_m4", NUMBER, core="rail.J_m4"), Key("I_w_m6", NUMBER, core="rail.I_w_m6"),
-                   Key("shear_coef", NUMBER, core="rail.shear_coef"), Key("e_sc_m", NUMBER, core="rail.e_sc_m"),
-                   Key("I_p_m4", NUMBER, core="rail.I_p_m4"), Key("warping_inertia", BOOL),
+    "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E_Pa", limits=(1e8, 1e13)), Key("nu", NUMBER, core="rail.nu"),
+                   Key("rho_kg_per_m3", NUMBER, core="rail.rho_kg_per_m3", limits=(10.0, 1e5)),
+                   Key("A_m2", NUMBER, core="rail.A_m2", limits=(1e-5, 50.0)),
+                   Key("I_m4", NUMBER, core="rail.I_m4", limits=(1e-9, 1e3)),
+                   Key("I_lat_m4", NUMBER, core="rail.I_lat_m4", limits=(1e-9, 1e3)),
+                   Key("J_m4", NUMBER, core="rail.J_m4", limits=(1e-10, 1e3)),
+                   Key("I_w_m6", NUMBER, core="rail.I_w_m6", limits=(None, 1e3)),
+                   Key("shear_coef", NUMBER, core="rail.shear_coef", limits=(0.1, None)),
+                   Key("e_sc_m", NUMBER, core="rail.e_sc_m", limits=(-1.0, 1.0)),
+                   Key("I_p_m4", NUMBER, core="rail.I_p_m4", limits=(1e-9, 1e3)), Key("warping_inertia", BOOL),
                    Key("lateral_shear_coef", NUMBER, core="rail.lateral_shear_coef"),
                    Key("head_height_m", NUMBER, core="rail.head_height_m"),
                    Key("foot_height_m", NUMBER, core="rail.foot_height_m")),
     "track.support": (Key("type", STRING, ("direct_fixation", "double_layer")),
-                      Key("pad_width_m", NUMBER, core="support.pad_width_m"),
-                      Key("sleeper_mass_kg", NUMBER, core="support.sleeper_mass_kg"),
+                      Key("pad_width_m", NUMBER, core="support.pad_width_m", limits=(None, 1.0)),
+                      Key("sleeper_mass_kg", NUMBER, core="support.sleeper_mass_kg", limits=(None, 1e5)),
                       Key("pad", TABLE), Key("ballast", TABLE),
                       Key("lateral_k_N_per_m", NUMBER, core="lateral.k_N_per_m"),
                       Key("lateral_c_Ns_per_m", NUMBER, core="lateral.c_Ns_per_m"),
@@ -122,12 +136,12 @@ CASE_KEYS: dict = {
     "receptance": (Key("f_min_Hz", NUMBER), Key("f_max_Hz", NUMBER), Key("n_frequencies", INTEGER),
                    Key("spacing", STRING, ("log", "linear")),
                    Key("load_position", (NUMBER, STRING), ("support", "midspan")), Key("response_offsets_m", NUMBERS)),
-    "train": (Key("cars", STRING), Key("axle_load_N", NUMBER, core="axle_load_N"),
-              Key("speed_m_per_s", NUMBER, core=("speed", "speed_m_per_s")),
+    "train": (Key("cars", STRING), Key("axle_load_N", NUMBER, core="axle_load_N", limits=(None, 1e6)),
+              Key("speed_m_per_s", NUMBER, core=("speed", "speed_m_per_s"), limits=(None, 150.0)),
               Key("front_position_m", NUMBER, core="s_front"),
               Key("contact_offset_m", NUMBER, core="wheel.e[1]_m")),
     "roughness": (Key("type", STRING, _roughness_types), Key("seed", INTEGER, core="roughness.seed"),
-                  Key("scale", NUMBER, core="roughness.scale"), Key("length_m", NUMBER, core="roughness.length"),
+                  Key("scale", NUMBER, core="roughness.scale", limits=(None, 100.0)), Key("length_m", NUMBER, core="roughness.length"),
                   Key("dx_m", NUMBER, core="roughness.dx"), Key("fra_class", INTEGER, core="roughness.fra_class"),
                   Key("file", STRING, core="roughness.file")),
     "observation": (Key("position_m", NUMBER, core="obs.s_m"),),
@@ -220,6 +234,28 @@ def _spec_rule(key: Key) -> str:
 def _short(value) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+def check_limits(case: dict, tables) -> None:
+    """The ``limits`` of CASE_KEYS for the keys present in ``tables`` (top-level names), after
+    the core's own rules have passed: the range the models are checked for (SOUND)."""
+    def walk(t: dict, table: str):
+        known = _keys(table)
+        for name, value in t.items():
+            key = known.get(name)
+            if key is None:
+                continue
+            if isinstance(value, dict):
+                walk(value, f"{table}.{name}")
+            elif isinstance(value, (int, float)) and not isinstance(value, bool) and key.limits != (None, None):
+                lo, hi = key.limits
+                if (lo is not None and not value >= lo) or (hi is not None and not value <= hi):
+                    rule = (f"in [{lo:g}, {hi:g}]" if lo is not None and hi is not None else
+                            f">= {lo:g}" if lo is not None else f"<= {hi:g}")
+                    raise ParameterError(f"{label(table, name)} = {value!r} is invalid: must be {rule} ({SOUND})")
+    for name in tables:
+        if isinstance(case.get(name), dict):
+            walk(case[name], name)
 
 
 #: core name -> case-file label, from the ``core`` fields of CASE_KEYS
@@ -514,7 +550,30 @@ def check_track(case: dict):
     if "track" not in case:
         raise ParameterError("[track] is missing from the case file: every case describes a track")
     with case_names("track"):
-        return track_from(case) if track_kind(case) == "periodic" else beam_from(case)
+        if track_kind(case) == "periodic":
+            from curvedrail.periodic import PeriodicTrack
+
+            track = track_from(case)
+            check_limits(case, ("track",))
+            PeriodicTrack(track, [1.0])          # the model's own checks (warping length against the spacing)
+            return track
+        beam = beam_from(case)
+    check_limits(case, ("track",))
+    check_beam_elements(beam)
+    return beam
+
+
+#: Most elements of a finite beam's mesh (its length over the element length the section's
+#: wavelengths at the highest frequency allow): the job's memory grows with it.
+MAX_BEAM_ELEMENTS = 20_000
+
+
+def check_beam_elements(beam: FiniteBeam) -> None:
+    n = beam.length / beam.h_max
+    if n > MAX_BEAM_ELEMENTS:
+        raise ParameterError(f"[track] length_m = {beam.length!r} is invalid for this beam up to {beam.f_max_Hz:g} Hz: "
+                             f"its mesh needs {n:.3g} elements of {beam.h_max:.3g} m, must be <= {MAX_BEAM_ELEMENTS} "
+                             f"(a shorter beam, a stiffer or lighter section, or a lower highest frequency)")
 
 
 def check_track3d(case: dict):
@@ -542,6 +601,7 @@ def check_fmu_inputs(case: dict) -> None:
                              "(a finite beam has receptance and moving-load jobs only)")
     check_track(case)
     model = VehicleModel(train_from(case))
+    check_limits(case, ("train", "roughness"))
     with case_names("train", "observation", "simulation", "roughness"):
         s0 = model.wheel_positions(front_position(case))
         p = build.rail_parameters_from_case(case, s0)

@@ -88,7 +88,9 @@ def _check_receptance(args) -> None:
     cases.check_track(case)
     if "lateral" in (args.load, args.response):
         cases.check_track3d(case)
-    cases.receptance_settings(case, args.f_min, args.f_max, args.n, args.load_position, args.response_offsets)
+    s = cases.receptance_settings(case, args.f_min, args.f_max, args.n, args.load_position, args.response_offsets)
+    if cases.track_kind(case) == "finite":      # the mesh of the beam the job builds (receptance.compute)
+        cases.check_beam_elements(cases.beam_from(case, f_max_Hz=max(float(s.frequency_Hz.max()), 100.0)))
     _out_file("--out", args.out, (".csv",))
     if args.plot is not None:
         _out_file("--plot", args.plot, _image_suffixes())

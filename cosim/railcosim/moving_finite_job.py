@@ -98,6 +98,7 @@ def check_moving_load_finite(case: dict, speed_m_per_s=None, load_N=None, receiv
                 opn = "(" if lo == 0.0 and key != "load_frequency_Hz" else "["
                 raise ParameterError(f"{lab(key)} = {table[key]!r} is invalid: must be in {opn}{lo:g}, {hi:g}]") from None
     f_top = float(table.get("f_max_Hz") or table.get("f_cap_Hz", 2000.0))
+    cases.check_beam_elements(cases.beam_from(case, f_max_Hz=f_top))     # the beam the job builds
     T = float(table.get("window_factor", 4.0)) * float(table.get("t_end_s", 1.5 * L / V))
     if f_top * T > MAX_FREQUENCIES:
         raise ParameterError(f"{name_v} = {V!r} is invalid for this beam: the "
