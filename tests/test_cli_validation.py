@@ -207,23 +207,24 @@ ODD_FLAG_VALUES = st.sampled_from(["nan", "-1", "0", "1e300", "inf", "-inf", "ab
 #: values that are valid on the shipped cases (half of the flags drawn take one of these)
 GOOD_FLAG_VALUES = {
     "--f-min": ["1", "10.5"], "--f-max": ["200", "5000"], "--n": ["2", "8"], "--load-position": ["support", "midspan", "0.1"],
-    "--response-offsets": ["0", "0.3"], "--load": ["force", "torque"], "--response": ["w", "phi"],
+    "--response-offsets": ["0", "0.3"], "--load": ["force", "torque", "lateral"], "--response": ["w", "phi", "lateral"],
     "--speed": ["13.9", "40"], "--load@moving-load": ["70000", "-1000"], "--receiver": ["0.3", "12"], "--f-max@moving-load": ["500"],
     "--algorithm": ["jacobi", "gauss-seidel", "pipelined", "iterative"], "--step": ["1e-4", "5e-4"],
     "--substeps": ["0", "4", "8"], "--duration": ["0.01", "0.05"], "--record-every": ["1", "2"], "--workers": ["1"],
+    "--form": ["force", "contact"], "--form@build-fmus": ["force", "contact", "both"],
 }
 
 
 FLAGS = {
     "receptance": ["--f-min", "--f-max", "--n", "--load-position", "--response-offsets", "--load", "--response"],
     "moving-load": ["--speed", "--load", "--receiver", "--f-max", "--train"],
-    "build-fmus": ["--no-greens"],
-    "simulate": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress"],
-    "demo": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress"],
+    "build-fmus": ["--no-greens", "--form"],
+    "simulate": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress", "--form", "--csv"],
+    "demo": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress", "--form", "--csv"],
     "sweep": ["--algorithm", "--step", "--duration", "--record-every", "--workers", "--no-progress", "--sweep"],
 }
-SWITCHES = {"--train", "--no-progress", "--no-greens"}
-WORDS = {"--load@receptance": ["push", "x"], "--response": ["psi", "x", ""], "--algorithm": ["x", "Jacobi", "nan"], "--load-position": ["nan", "top", "-1", "1e9"]}
+SWITCHES = {"--train", "--no-progress", "--no-greens", "--csv"}
+WORDS = {"--form": ["x", "Force"], "--load@receptance": ["push", "x"], "--response": ["psi", "x", ""], "--algorithm": ["x", "Jacobi", "nan"], "--load-position": ["nan", "top", "-1", "1e9"]}
 
 
 @st.composite

@@ -611,6 +611,13 @@ def _check_contact(case: dict, algorithm, step, duration, record_every, fl) -> d
         cases.positive(name, step if step is not None else case["coupling"]["step_s"])
     cases.positive(cases.label("simulation", "dt_s"), case.get("simulation", {}).get("dt_s", 1e-4))
     dt, h = steps_of(case, step)
+    from curvedrail.vehicle import VehicleModel
+
+    from .build import rail_contact_parameters_from_case
+    model = VehicleModel(cases.train_from(case))
+    with cases.case_names(extra={"train.contact_offset_m": cases.label("train", "contact_offset_m")}):
+        rail_contact_parameters_from_case(case, model.wheel_positions(cases.front_position(case)),
+                                          model.static_wheel_loads())
     every = _record_every(case, record_every, fl["record_every"])
     name, T = _duration(case, duration, fl["duration"])
     _check_duration(case, name, duration, T, h * every, h)
