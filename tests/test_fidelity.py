@@ -1,0 +1,151 @@
+"""Fidelity of the rail FMU's engine against the exact moving-load solution (issue 16).
+
+Engine: curvedrail.track_model.TrackUnderTrain (what CurvedRailTrack.fmu steps): the Green's
+kernels under the wheels and the observer at the accelerometer, driven with constant forces equal
+to static wheel loads, on the metro track at the FMU's defaults (R = 400 m, 50 km/h, dt = 1e-4 s,
+tol = 1e-3, rail loss factor 0.02 at 1 kHz, kernels at 16 positions per bay, observation kernels
+d/32 apart with their kinks).
+Reference: curvedrail.moving.moving_load_response, a different method (Floquet cell sum in closed
+form, inverse FFT at a fixed receiver; no lattice, no kernels, no interpolation). Its displacement
+is sampled at the engine's output times and passed through the same second difference that
+defines obs.a (u_n - 2 u_{n-1} + u_{n-2})/dt^2: the comparison is of the displacement samples,
+which is what the engine computes; obs.a of both is the acceleration seen through that difference
+(sinc^2(f dt): -1.8 dB at 2.5 kHz against the true acceleration, the same on both sides).
+Reference bandwidth f_max = 10 kHz: the shear kink makes the acceleration spectrum flat (the
+impulse V F/(k_s G A) at each crossing), and the content above 10 kHz reaches the bands up to
+2.5 kHz through the sampled second difference with weight sinc^4 <= 1e-3 (< 0.01 dB). Higher
+f_max is not usable: above about 12 kHz the periodic-track solution loses accuracy (its spectrum
+rises by 20 dB by 18 kHz, measured), which would pollute the reference.
+
+Windows (linear averages, as the demo's pass-by): from the front wheel 10 m before the observation
+point to the last wheel 10 m after. One wheel, and one car (4 wheels; the train is the same
+superposition of single wheels with more of them, and its reference over the 10 s pass-by costs
+minutes); bands narrower than the window's frequency resolution are undefined and not compared
+(the lowest compared band is 3 Hz for one wheel, 2 Hz for the car).
+"""
+import numpy as np
+import pytest
+
+from curvedrail.moving import moving_load_response
+from curvedrail.track_model import TrackUnderTrain, metro_defaults
+
+V = 50.0 / 3.6
+X_OBS = 0.3125                     # mid-span, as the metro case
+F_STATIC = 70e3                    # N, half the 140 kN axle load
+CAR = np.array([0.0, 2.2, 12.6, 14.8])   # wheel offsets behind the front wheel (m), one metro car
+F_REF_MAX = 10000.0
+
+
+def _bands(x, dt):
+    from railcosim.spectra import band_levels, third_octave_bands
+
+    return band_levels(x, 1.0 / dt, third_octave_bands(1.0, 2500.0))
+
+
+def _run(offsets, tol=1e-3):
+    """Engine and reference for wheels at ``offsets`` behind the front wheel, which starts 12 m
+    before the observation point. Returns dict of time, obs (u, v, a), reference u and a."""
+    offsets = np.asarray(offsets, dtype=float)
+    s_front = X_OBS - 12.0
+    p = metro_defaults(len(offsets), s_front - offsets)
+    p["obs.s"], p["solver.tol"] = X_OBS, tol
+    tr = TrackUnderTrain(p, len(offsets))
+    F = np.full(len(offsets), F_STATIC)
+    dt = tr.dt
+    n = int(round((X_OBS + 12.0 - (s_front - offsets[-1])) / V / dt))
+    tr.initialize(F)
+    tr.step_sequence(np.tile(F, (n, 1)))
+    t = (np.arange(n) + 1) * dt
+    span = 2 * 21.875 + offsets[-1]                                # decay length (1e-6) on both sides + the car
+    T = max(3.0, np.ceil(11.0 * span / V) / 10.0)                  # T f_max integer: samples 1/(2 f_max) apart
+    ref = moving_load_response(tr.track, V, X_OBS, list(zip(offsets, F)), f_max=F_REF_MAX, duration=T)
+    t_ref = (ref.load_position_m - s_front) / V                     # engine time of each reference sample
+    j = np.rint((t - t_ref[0]) / (t_ref[1] - t_ref[0])).astype(int)
+    assert np.abs(t_ref[j] - t).max() < 1e-9                        # the grids coincide (no interpolation)
+    u_ref = ref.response[j]
+    a_ref = np.full(n, np.nan)
+    a_ref[2:] = (u_ref[2:] - 2.0 * u_ref[1:-1] + u_ref[:-2]) / dt**2   # obs.a's difference, one step late
+    t1, t2 = (X_OBS - 10.0 - s_front) / V, (X_OBS + 10.0 - (s_front - offsets[-1])) / V
+    sel = (t >= t1) & (t < t2)
+    return {"dt": dt, "obs": tr.obs_seq[sel], "u_ref": u_ref[sel], "a_ref": a_ref[sel]}
+
+
+@pytest.fixture(scope="module")
+def one_wheel():
+    return _run([0.0])
+
+
+@pytest.fixture(scope="module")
+def one_car():
+    return _run(CAR)
+
+
+def _band_errors(r):
+    Lr, Le = _bands(r["a_ref"], r["dt"]), _bands(r["obs"][:, 2], r["dt"])
+    ok = np.isfinite(Lr.level_dB)
+    return Lr.bands.centre_Hz[ok], Le.level_dB[ok] - Lr.level_dB[ok], Lr.level_dB[ok]
+
+
+@pytest.mark.parametrize("which", ["one_wheel", "one_car"])
+def test_observation_displacement_within_half_a_percent_of_its_peak(which, request):
+    # Issue 16: obs.u within 0.5 % of its peak over the window. Measured 0.10 % (one wheel); the
+    # error is the truncation at tol = 1e-3 (the influence range and the memory end where the
+    # static influence is 1e-3 of its peak; 0.02 % at tol = 1e-4).
+    r = request.getfixturevalue(which)
+    err = np.abs(r["obs"][:, 0] - r["u_ref"]).max() / np.abs(r["u_ref"]).max()
+    print(f"{which}: max |obs.u - u_ref| / peak = {err:.2e}")
+    assert err < 5e-3
+
+
+@pytest.mark.parametrize("which", ["one_wheel", "one_car"])
+def test_observation_acceleration_bands_against_the_exact_solution(which, request):
+    # Issue 16 asks for every 1/3-octave band 1 Hz - 2.5 kHz within 0.5 dB. Measured (one wheel):
+    # <= 0.03 dB up to 25 Hz, <= 0.22 dB from 50 Hz to 1.6 kHz, 0.45 dB at 2 kHz, 0.93 dB at
+    # 2.5 kHz, and 1.34 dB in the 40 Hz band (before this work: -2 to -27 dB from 40 Hz up).
+    # Tolerances: 0.5 dB in every band except 2.5 kHz (1.2 dB) and 32-40 Hz (1.6 dB), where
+    # the issue's 0.5 dB is not met; see test_..._to_half_a_dB_everywhere (xfail) and
+    # docs/kinks.md for what is known of the two.
+    f, dL, L = _band_errors(request.getfixturevalue(which))
+    for fc, e, lev in zip(f, dL, L):
+        print(f"{which}: {fc:7.1f} Hz  exact {lev:6.2f} dB  engine - exact {e:+.2f} dB")
+    tol = np.where(f > 2200, 1.2, np.where((f > 28) & (f < 45), 1.6, 0.5))
+    assert np.all(np.abs(dL) <= tol), list(zip(f[np.abs(dL) > tol], dL[np.abs(dL) > tol]))
+
+
+@pytest.mark.xfail(strict=True, reason="issue 16 not closed: the 40 Hz band (+1.3 dB, one wheel) and "
+                                       "the 2.5 kHz band (+0.9 dB) exceed 0.5 dB; see docs/kinks.md")
+def test_observation_acceleration_bands_to_half_a_dB_everywhere(one_wheel):
+    f, dL, _ = _band_errors(one_wheel)
+    assert np.all(np.abs(dL) <= 0.5)
+
+
+def test_displacement_under_a_moving_wheel_within_0p2_percent_of_static():
+    # Issue 16: the displacement under a wheel moving with a constant force, from the Green's
+    # engine (ExpTailConvolution as the FMU steps it), against the moving-load solution at that
+    # wheel (the fixed-receiver response at x_r at the instant the load passes x_r, 6 points
+    # over a bay including the support and mid-span), sleeper-passing modulation included (0.4 %
+    # peak to peak here), within 0.2 % of the static deflection. tol = 1e-4 (at the FMU's 1e-3
+    # the memory truncation alone is -0.09 %); measured 0.008 % (0.08 % before the kernels' shear
+    # tail: the quadrature up to Nyquist then left out half of the shear kink's share).
+    from curvedrail.greens import ExpTailConvolution, greens_table
+    from curvedrail.track_model import track_from_parameters
+
+    track = track_from_parameters(metro_defaults(1))
+    tab = greens_table(track, V, [0.0], 1e-4, 1e-4, 0.3, 16)
+    conv = ExpTailConvolution(tab, [F_STATIC])
+    u = np.array([conv.step(np.array([F_STATIC]))[0] for _ in range(2 * tab.M)])
+    s = tab.dx * (np.arange(2 * tab.M) + 1)                  # the wheel at the end of each step
+    ks = tab.M + np.arange(0, tab.M, tab.M // 6)[:6]
+    errs, refs = [], []
+    for k in ks:
+        ref = moving_load_response(track, V, s[k], [(0.0, F_STATIC)], f_max=2500.0, duration=3.0)
+        i = len(ref.time_s) // 2                             # the load passes x_r mid-window, on a sample
+        assert abs(ref.load_position_m[i] - s[k]) < 1e-9
+        refs.append(ref.response[i])
+        errs.append(u[k] - ref.response[i])
+    static = np.mean(refs)
+    # the reference's truncation at 2.5 kHz: the kink under the load makes its spectrum fall as
+    # 1/f^2, so the value at the load errs by ~ (F/(k_s G A)) V/(2 pi f_max) ~ 4e-5 of static.
+    print("errors / static:", np.round(np.array(errs) / static, 6), "modulation", np.ptp(refs) / static)
+    assert np.ptp(refs) / static > 2e-3                     # the modulation is there to be checked
+    assert np.all(np.abs(errs) < 2e-3 * static)
