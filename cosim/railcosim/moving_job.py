@@ -62,7 +62,8 @@ def check_moving_load(case: dict, speed_m_per_s=None, load_N=None, receiver_m=No
     from curvedrail import moving
     from curvedrail.vehicle import VehicleModel
 
-    tr, obs = case.get("train", {}), case.get("observation", {})
+    cases.check_limits(case, ("train",))
+    tr = case.get("train", {})
     V = cases.positive("--speed", speed_m_per_s) if speed_m_per_s is not None else \
         cases.positive(cases.label("train", "speed_m_per_s"), tr.get("speed_m_per_s", 50 / 3.6))
     if receiver_m is not None:
