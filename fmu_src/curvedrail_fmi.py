@@ -140,7 +140,10 @@ def _strip_if_redefined_by_find_class(cls) -> bool:
     So here, for a class defined at the top level of code run with separate locals (only that
     re-execution does so; an import or a reload runs with locals = globals): take the one
     reference to the module dict that findClass will release, and delete the copy's own
-    attributes (what is left, a bare class object, is about 1 kB)."""
+    attributes (what is left, a bare class object, is about 1 kB), and unbind the script's
+    imported classes from those locals."""
+    if os.environ.get("CURVEDRAIL_FINDCLASS_FIX", "1") == "0":     # 0: pythonfmu as shipped (tests)
+        return False
     frame = sys._getframe(1)
     for _ in range(3):               # the class statement's scope, above ABCMeta.__new__
         if frame is None or frame.f_code.co_name == "<module>":
@@ -157,6 +160,12 @@ def _strip_if_redefined_by_find_class(cls) -> bool:
     if original is None or original is cls or not isinstance(original, type):
         return False
     _hold(frame.f_globals)
+    # findClass leaks the repr of every class in the MRO of every class bound in these locals
+    # (the script's imported classes too): leave only the copy, bound after this returns.
+    # Names looked up later in the script fall back to the globals, which hold the same objects.
+    for name, value in list(frame.f_locals.items()):
+        if isinstance(value, type):
+            del frame.f_locals[name]
     for name in list(vars(cls)):
         if name not in ("__module__", "__qualname__", "__doc__", "__dict__", "__weakref__"):
             try:

@@ -372,34 +372,65 @@ def test_reset_and_independent_instances(md, unzipped):
     assert np.all(np.abs(yb - 0.5 * ya) <= 1e-12 * scale)
 
 
-def _rss_bytes():
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+def test_repeated_instantiate_free_does_not_grow_memory(md, unzipped):
+    """Instantiate -> initialise -> 5 steps -> free, repeated in one process: what stays behind per
+    cycle, measured where it is allocated (tracemalloc sees Python objects and numpy's buffers;
+    RSS did not: with 20 whole instances kept alive it grew 4 MB against a 17 MB bound, because
+    the allocator reuses freed memory). Checked: no instance stays alive, the memory left per
+    cycle is below LEAK_BOUND, the entry module's dict keeps its reference count (pythonfmu
+    0.7.0's findClass releases it once per instantiation) and sys.path does not grow (it inserts
+    the resources folder each time). The measurement is calibrated in the test itself: with the
+    instances kept alive (a planted leak) the same measurement must exceed the bound.
+    Without the fix in curvedrail_fmi (CURVEDRAIL_FINDCLASS_FIX=0: findClass's copy of the slave
+    class kept, about 50 kB per cycle) this test fails."""
+    import gc
+    import tracemalloc
 
+    LEAK_BOUND = 20e3                                # bytes per cycle
+    n = 8
 
-def test_repeated_instantiate_free_does_not_grow_memory(md, unzipped, params):
-    # What a leaked instance would hold at least: its Green's function tables and histories
-    # (sizes from the core, loaded from the FMU's shipped tables). 30 instantiate/initialize/
-    # step/free cycles: RSS growth from cycle 10 to 30 must stay below half of 20 leaked
-    # instances. (RSS with 5 instances alive grows by less than a page per instance here: the
-    # allocator reuses freed memory, so a live-instance measurement cannot calibrate the bound.)
-    core = TrackUnderTrain(params, N_WHEELS, cache_dirs=[Path(unzipped) / "resources" / "greens"])
-    footprint = core.table.K.nbytes + core.obs_table.K.nbytes + core.conv.buffer.nbytes
-    for _ in range(3):                               # warm up: imports, allocator arenas
-        x = Rail(md, unzipped)
-        x.init().step(DT)
-        x.free()
-    rss = []
-    for k in range(30):
+    def cycle(k, keep=None):
         x = Rail(md, unzipped, f"cycle{k}").init()
         for _ in range(5):
             x.step(DT)
-        x.free()
-        rss.append(_rss_bytes())
-    growth = rss[-1] - rss[9]
-    print(f"footprint {footprint / 1e6:.2f} MB per instance, growth over 20 cycles {growth / 1e6:.2f} MB")
-    assert footprint > 2e5                          # a leak would be visible at all
-    assert growth < 0.5 * 20 * footprint
+        if keep is not None:                          # the planted leak: the slave object itself
+            keep.extend(o for o in gc.get_objects() if type(o).__name__ == "CurvedRailTrack"
+                        and type(o).__module__ == "CurvedRailTrack")
+        x.s.terminate()
+        x.s.fmi2FreeInstance(x.s.component)          # the library stays loaded (conftest.py)
+
+    def per_cycle(keep=None):
+        """Bytes left per cycle: the smaller of two consecutive windows of n cycles (a one-off
+        resize, e.g. of the interned strings' table, 1.9 MB once here, lands in one of them)."""
+        gc.collect()
+        tracemalloc.start()
+        marks = [tracemalloc.get_traced_memory()[0]]
+        for _ in range(2):
+            for k in range(n):
+                cycle(k, keep)
+            gc.collect()
+            marks.append(tracemalloc.get_traced_memory()[0])
+        tracemalloc.stop()
+        return min(marks[1] - marks[0], marks[2] - marks[1]) / n
+
+    for k in range(3):                               # warm up: imports, plans, caches
+        cycle(k)
+    gc.collect()
+    module = sys.modules["CurvedRailTrack"]
+    refs0, path0 = sys.getrefcount(vars(module)), len(sys.path)
+    leaked = per_cycle()
+    gc.collect()
+    live = sum(type(o).__name__ == "CurvedRailTrack" and type(o).__module__ == "CurvedRailTrack"
+               for o in gc.get_objects())
+    refs1, path1 = sys.getrefcount(vars(module)), len(sys.path)
+    kept = []
+    planted = per_cycle(kept)
+    print(f"left per cycle: {leaked / 1e3:.1f} kB; with the instances kept alive {planted / 1e3:.0f} kB; "
+          f"module dict refs {refs0} -> {refs1}; sys.path {path0} -> {path1}")
+    assert planted > LEAK_BOUND                      # the measurement sees a leaked instance
+    assert leaked < LEAK_BOUND
+    assert live == 0
+    assert refs1 == refs0 and path1 == path0
 
 
 # ----------------------------------------------------------------------------------------------
@@ -513,8 +544,6 @@ _PERCENT_SCRIPT = textwrap.dedent("""
     s.terminate()
     s.fmi2FreeInstance(s.component)   # not s.freeInstance(): see the test
     print("MESSAGES:" + repr(msgs), flush=True)
-    import os
-    os._exit(0)                       # not the interpreter's finalisation: see the test
 """)
 
 
@@ -526,14 +555,11 @@ def test_percent_in_a_log_message_does_not_crash_the_host(fmu, tmp_path, params)
     # that a crash fails this test and not the whole session.
     # (Not tested: an FMU *extracted* into a folder with '%' in its name segfaults inside
     # pythonfmu 0.7's fmi2Instantiate even with logging off, before any of our code runs.)
-    # What is checked ends with the FMI calls: the script frees the instance (keeping the FMU's
-    # library loaded, as our master and the test session do, conftest.py), prints the messages
-    # and leaves without the interpreter's finalisation. With finalisation, 2 of about 60 runs
-    # of this file aborted *after* printing every message ("corrupted double-linked list"),
-    # with and without unloading the library; not reproduced in 45 runs of the script alone.
-    # Suspect: fmpy's addLoggerProxy (one global pointer to the last callbacks wrapped), which
-    # only this test uses. Known issue in README; the suite's own exit covers finalisation
-    # with our FMUs loaded.
+    # The script frees the instance (keeping the FMU's library loaded, as our master and the
+    # test session do, conftest.py), prints the messages and exits normally: the exit code
+    # covers the interpreter's finalisation too. (Earlier aborts at that exit, 2 of about 60
+    # runs, were pythonfmu's write into freed memory at exit, fixed in curvedrail_fmi:
+    # tests/test_host_exit.py.)
     pct = tmp_path / "cache%s%n%d"
     V = 0.9 * params["speed"]
     TrackUnderTrain(dict(params, speed=V), N_WHEELS, cache_dirs=[pct])

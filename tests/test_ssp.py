@@ -103,9 +103,6 @@ _LIBCOSIM = textwrap.dedent("""
         rows.append(row)
     print("SLAVES:" + json.dumps(sorted(idx)))
     print("ROWS:" + json.dumps(rows))
-    sys.stdout.flush()
-    import os
-    os._exit(0)    # no interpreter teardown: it has aborted now and then with pythonfmu FMUs (README, "Known issues")
 """)
 
 
