@@ -320,14 +320,8 @@ def main(argv=None) -> int:
 
 
 def console() -> None:  # pragma: no cover - the console script
-    """``curvedrail``: :func:`main`, then leave without the interpreter's finalisation. Results,
-    logs and plots are written and closed by then; tearing down a process that hosted pythonfmu
-    FMUs has aborted now and then at exit (glibc: "corrupted double-linked list"; see README,
-    "Known issues"), which would turn a finished run into exit code 134."""
-    code = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    """``curvedrail``: :func:`main`, then a normal exit with its code."""
+    sys.exit(main())
 
 
 if __name__ == "__main__":  # pragma: no cover

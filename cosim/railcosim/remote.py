@@ -382,11 +382,5 @@ class RemoteSlave:
 if __name__ == "__main__":       # the worker: python -m railcosim.remote FD NAME PATH UNZIP_DIR
     _fd, _name, _path, _unzip = sys.argv[1:5]
     _serve(Connection(int(_fd)), _name, _path, _unzip or None)
-    # The FMU is terminated and freed and the master has its last reply: leave without the
-    # interpreter's finalisation. Tearing down a process that hosted a pythonfmu FMU has aborted
-    # now and then (glibc: "corrupted double-linked list", in about 1 of 10 runs with the
-    # substep model, after every result was sent; not reproduced under gdb or with numba's
-    # bounds checks).
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    # A normal exit: the aborts at exit seen here (about 1 in 10 runs) were pythonfmu 0.7.0's
+    # write into freed memory at exit, which curvedrail_fmi prevents (tests/test_host_exit.py).
