@@ -226,8 +226,9 @@ def test_force_driven_equal_sides_reproduces_the_half_vehicle():
         dz = max(np.abs(two.z_left - half.z_wheel).max(), np.abs(two.z_right - half.z_wheel).max())
         dv = max(np.abs(two.v_left - half.v_wheel).max(), np.abs(two.v_right - half.v_wheel).max())
         zr = max(zr, dz / np.abs(half.z_wheel).max(), dv / np.abs(half.v_wheel).max())
-    # same bounce/pitch matrices up to round-off in the static start: 1e-9 relative
-    assert zr < 1e-9
+    # the bounce/pitch block's matrices are exactly twice the half vehicle's and its static start
+    # agrees to 1e-21 m: observed bit for bit (zr = 0); 1e-12 allows another BLAS's round-off
+    assert zr <= 1e-12
     assert np.abs(two.x[two.model.roll_dofs]).max() < 1e-15          # the roll stays zero
     assert np.array_equal(two.z_left, two.z_right)
 

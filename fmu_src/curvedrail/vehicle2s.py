@@ -27,8 +27,8 @@ Lateral load path (the model has no lateral DOFs). Each stage is rigid laterally
 the centreline: the wheelsets at their contact points (height 0), the bogie frame to its two
 wheelsets at the primary roll centre h_p (the mean of the two), the carbody to its two bogies at
 the secondary roll centre h_s (the mean). A body's centre of gravity therefore moves laterally
-by y = T phi (:func:`lateral_jacobian`): carbody h_p phibar_w/4.. + (h_s - h_p) mean(phi_b)
-+ (h_c - h_s) phi_c, etc. This gives (Lagrange, small angles)
+by y = T phi (:func:`lateral_jacobian`), e.g. the carbody's by h_p mean(phi_w) + (h_s - h_p)
+mean(phi_b) + (h_c - h_s) phi_c. This gives (Lagrange, small angles)
 
 * mass:  M_roll = diag(I_x) + T^T diag(m) T (rolling about a joint moves the mass sideways);
 * load:  f_roll = a_y T^T m (lateral acceleration a_y towards +y at every centre of gravity);
@@ -408,7 +408,7 @@ class TwoSidedForceDrivenIntegrator:
             Kb, Cb = m.K[np.ix_(dofs, dofs)], m.C[np.ix_(dofs, dofs)]
             bz = m.B[dofs, self.nw:]                    # the right wheels' column (left: +-)
             A, Bin = _first_order(Mb, Kb, Cb, np.column_stack([bz, m.f[dofs]]))
-            self._blocks.append((dofs, A, Bin))
+            self._blocks.append((np.concatenate([dofs, self.n + dofs]), A, Bin))
         self._Minv = np.linalg.inv(m.M)
         self._disc_h, self._disc = None, None
         self.x = np.zeros(2 * self.n)
@@ -418,7 +418,7 @@ class TwoSidedForceDrivenIntegrator:
 
     def _discretise(self, h: float):
         if h != self._disc_h:
-            self._disc = [(dofs, *_zoh(A, Bin, h)) for dofs, A, Bin in self._blocks]
+            self._disc = [(idx, *_zoh(A, Bin, h)) for idx, A, Bin in self._blocks]
             self._disc_h = h
         return self._disc
 
@@ -427,11 +427,9 @@ class TwoSidedForceDrivenIntegrator:
         FL, FR = np.asarray(F_left, float), np.asarray(F_right, float)
         if FL.shape != (self.nw,) or FR.shape != (self.nw,):
             raise ParameterError(f"F_left, F_right must have {self.nw} values each (one per wheel)")
-        n = self.n
-        x = self.x.copy()
-        for (dofs, Phi, GF, g1), u in zip(self._discretise(h), (FL + FR, FR - FL)):
+        x = np.empty_like(self.x)
+        for (idx, Phi, GF, g1), u in zip(self._discretise(h), (FL + FR, FR - FL)):
             # vertical block: B = 1 for both sides; roll block: B = -b0 (left), +b0 (right)
-            idx = np.concatenate([dofs, n + dofs])
             x[idx] = Phi @ self.x[idx] + GF @ u + g1
         self.x, self.F_left, self.F_right = x, FL.copy(), FR.copy()
         self.t += h
