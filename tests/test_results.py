@@ -98,5 +98,15 @@ def test_run_without_histories_writes_only_what_the_summary_needs(tmp_path):
     case["simulation"].update({"dt_s": 5e-4, "substeps": 0, "algorithm": "gauss-seidel"})
     run_simulation(case, tmp_path / "point", duration=0.05, progress=False, histories=False, link_fmus=False)
     assert sorted(p.name for p in (tmp_path / "point").iterdir()) == ["fmu_log.txt", "results.json", "spectrum.csv"]
-    meta = json.loads((tmp_path / "point" / "results.json").read_text())
+
+    def no_constant(name):            # json's reader meets NaN, Infinity, -Infinity only as constants
+        raise AssertionError(f"results.json holds {name}")
+
+    meta = json.loads((tmp_path / "point" / "results.json").read_text(), parse_constant=no_constant)
     assert {"FMUs (build or cache) and loading", "co-simulation", "results"} <= set(meta["summary"]["job_split_s"])
+    # 0.05 s: the train does not reach the accelerometer, so some figures do not exist (null, not
+    # NaN), and the record resolves only the bands above 1 / 0.05 s: spectrum.csv lists those only
+    from railcosim.results import read_csv
+    spec = read_csv(tmp_path / "point" / "spectrum.csv")
+    assert len(spec["level_dB"]) > 0 and np.all(np.isfinite(spec["level_dB"]))
+    assert spec["lower_frequency_Hz"].min() > 1 / 0.05 * 0.2

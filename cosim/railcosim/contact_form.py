@@ -149,7 +149,7 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
                     "wall_split_s": wall_split(wall, report, master)})
     bands = summary.pop("_bands")
     if bands is not None:
-        write_csv(out_dir / "spectrum.csv", bands.columns())
+        write_csv(out_dir / "spectrum.csv", bands.columns(resolved=True))
     write_metadata(out_dir / "results.json", case,
                    {"job": "simulate", "coupling_form": "contact", "algorithm": algorithm, "step_s": h,
                     "rail_step_s": dt, "duration_s": T, "record_every": every,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import platform
 import sys
 import time
@@ -120,8 +121,20 @@ def write_metadata(path: Path, case: dict, settings: dict, **extra) -> Path:
     }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(meta, indent=2, default=_jsonable))
+    path.write_text(json.dumps(_finite(json.loads(json.dumps(meta, default=_jsonable))), indent=2, allow_nan=False))
     return path
+
+
+def _finite(x):
+    """JSON has no NaN or infinity: a value that is not finite (e.g. the level of a zero signal)
+    is written as null."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return x
 
 
 def _jsonable(x):

@@ -427,7 +427,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     from .spectra import band_levels
     bands = summary.pop("_bands")
     if bands is not None:
-        write_csv(out_dir / "spectrum.csv", bands.columns())
+        write_csv(out_dir / "spectrum.csv", bands.columns(resolved=True))
     job["spectra and summary"] = time.perf_counter() - tick
     summary["job_split_s"] = job
 

@@ -153,9 +153,10 @@ class BandLevels:
     averaging: str
     duration_s: float
 
-    def columns(self) -> dict:
-        """CSV-ready columns keyed by names that carry units ('rms' in the signal's unit)."""
-        return {
+    def columns(self, resolved: bool = False) -> dict:
+        """CSV-ready columns keyed by names that carry units ('rms' in the signal's unit);
+        ``resolved``: only the bands the record resolves (finite levels; the others are NaN)."""
+        cols = {
             "nominal_frequency_Hz": self.bands.nominal_Hz,
             "centre_frequency_Hz": self.bands.centre_Hz,
             "lower_frequency_Hz": self.bands.lower_Hz,
@@ -163,6 +164,10 @@ class BandLevels:
             "rms": self.rms,
             "level_dB": self.level_dB,
         }
+        if resolved:
+            keep = np.isfinite(np.asarray(self.level_dB, dtype=float))
+            cols = {k: np.asarray(v)[keep] for k, v in cols.items()}
+        return cols
 
 
 def band_levels(x, fs_Hz: float, bands: ThirdOctaveBands | None = None, *,
