@@ -258,3 +258,25 @@ def test_force_driven_starts_in_equilibrium_on_a_curve():
     # residual of the static solve (~1e-5 N) over 0.1 s: sub-nanometre
     assert np.abs(np.r_[it.z_left, it.z_right] - z0).max() < 1e-9
     assert np.abs(it.accelerations()).max() < 1e-4
+
+
+# ---------------------------------------------------------------- flat parameters ------
+def test_flat_parameters_build_the_metro_model_and_name_bad_values():
+    from curvedrail._validate import ParameterError
+    from curvedrail.vehicle2s import ForceDrivenTrain2s, model_from_parameters
+    p = {"curve.radius": 400.0, "curve.cant": 0.0, "speed": V}
+    m = model_from_parameters(p, 1)
+    ref = one_car(Curve(R, V, 0.0))
+    assert np.array_equal(m.K, ref.K) and np.array_equal(m.M, ref.M) and np.array_equal(m.f, ref.f)
+    assert model_from_parameters({}, 1).a_nc == 0.0                  # radius 0: straight track
+    tr = ForceDrivenTrain2s(p, 1)
+    assert tr.F_static_right.sum() > tr.F_static_left.sum()          # outer = right by default
+    tr.step(1e-4, tr.F_static_left, tr.F_static_right)
+    assert np.abs(tr.roll_accelerations()).max() < 1e-6
+    assert tr.rolls()[0, 0] == pytest.approx(3.4259e-3, rel=1e-4)
+    for bad, name in (({"susp.b_secondary": -1.0}, "susp.b_secondary"), ({"curve.inner_side": 2}, "curve.inner_side"),
+                      ({"car.h_carbody": float("nan")}, "car.h_carbody")):
+        with pytest.raises(ParameterError, match=name.replace(".", r"\.")):
+            model_from_parameters(bad, 1)
+    with pytest.raises(ParameterError, match=r"F_left\[2\]"):
+        tr.step(1e-4, [1.0, float("nan"), 1.0, 1.0], tr.F_static_right)
