@@ -280,3 +280,20 @@ def test_flat_parameters_build_the_metro_model_and_name_bad_values():
             model_from_parameters(bad, 1)
     with pytest.raises(ParameterError, match=r"F_left\[2\]"):
         tr.step(1e-4, [1.0, float("nan"), 1.0, 1.0], tr.F_static_right)
+
+
+# ---------------------------------------------------------------- the docs' figures ----
+@pytest.mark.parametrize("kmh, cant, row", [
+    (50, 0.0, (0.4823, 63.47, 76.53, 6.295, 0.233, 3.426, 1.415)),
+    (50, 0.075, (-0.0089, 70.20, 69.96, -0.116, -0.004, -0.063, -0.026)),
+    (50, 0.120, (-0.3041, 74.17, 65.93, -3.969, -0.147, -2.160, -0.893)),
+    (0, 0.075, (-0.4905, 76.55, 63.27, -6.402, -0.236, -3.484, -1.440)),
+])
+def test_metro_figures_of_the_docs(kmh, cant, row):
+    from curvedrail.vehicle2s import quasi_static_summary
+    s = quasi_static_summary(one_car(Curve(R, kmh / 3.6, cant)))
+    got = (s["a_nc"], s["Q_inner"][0] / 1e3, s["Q_outer"][0] / 1e3, s["dQ_rigid"] / 4e3,
+           s["dQ_roll"] / 4e3, s["phi_carbody"] * 1e3, s["phi_bogie"] * 1e3)
+    half_digit = (5e-5, 5e-3, 5e-3, 5e-4, 5e-4, 5e-4, 5e-4)      # half the table's last digit
+    for x, ref, tol in zip(got, row, half_digit):
+        assert abs(x - ref) <= tol * 1.0001

@@ -386,6 +386,20 @@ def load_transfer_per_side(model: TwoSidedVehicleModel, q=None) -> dict:
     return {"rigid": rigid, "roll": rollc, "total": rigid + rollc}
 
 
+def quasi_static_summary(model: TwoSidedVehicleModel) -> dict:
+    """Static state of car 1 on rigid, smooth rails with Hertz contact: a_nc, a_n (m/s^2), wheel
+    loads on the inner and outer rail (N, wheels of car 1), load transfer per side (N: 'rigid',
+    'roll', 'total'), rolls of carbody and bogie 1 (rad, positive leaning outwards)."""
+    q, (FL, FR) = model.static_equilibrium()
+    s = model.curve.outer_sign
+    inner, outer = (FL, FR) if s > 0 else (FR, FL)
+    pc, pb = model.static_rolls(q)
+    lt = load_transfer_per_side(model, q)
+    return {"a_nc": model.a_nc, "a_n": model.a_n, "Q_inner": inner[:4], "Q_outer": outer[:4],
+            "dQ_rigid": lt["rigid"][0], "dQ_roll": lt["roll"][0], "dQ_total": lt["total"][0],
+            "phi_carbody": s * pc[0], "phi_bogie": s * pb[0, 0]}
+
+
 # ---------------------------------------------------------------- force-driven ---------
 class TwoSidedForceDrivenIntegrator:
     """M q'' + C q' + K q = f - B [F_left; F_right] with the contact forces (N, positive pressing
