@@ -297,3 +297,49 @@ def test_metro_figures_of_the_docs(kmh, cant, row):
     half_digit = (5e-5, 5e-3, 5e-3, 5e-4, 5e-4, 5e-4, 5e-4)      # half the table's last digit
     for x, ref, tol in zip(got, row, half_digit):
         assert abs(x - ref) <= tol * 1.0001
+
+
+def test_force_driven_reciprocity_between_the_sides():
+    # Maxwell-Betti: the displacement of wheel a after a force step at wheel b equals that of
+    # wheel b after the same step at wheel a (symmetric M, K, C; checks the sides' input and
+    # output maps, including the roll block's F_right - F_left)
+    m = TwoSidedVehicleModel(TrainParams(cars=(metro_car("T"),)), curve=Curve(R, V, 0.0))
+
+    def response(side, i, steps=200):
+        it = TwoSidedForceDrivenIntegrator(m)
+        z0 = np.r_[it.z_left, it.z_right]
+        dF = np.zeros(8)
+        dF[4 * side + i] = 1e3
+        for _ in range(steps):
+            it.step(1e-4, it.F_static_left + dF[:4], it.F_static_right + dF[4:])
+        return np.r_[it.z_left, it.z_right] - z0
+    a, b = response(0, 0), response(1, 2)                 # left wheel 1, right wheel 3
+    assert a[4 + 2] == pytest.approx(b[0], rel=1e-9)      # observed 6e-13 (round-off)
+    assert abs(a[4 + 2]) > 1e-8                           # a response worth comparing
+    c = response(1, 0)                                    # right wheel 1
+    assert a[4] == pytest.approx(c[0], rel=1e-9)
+
+
+def test_force_driven_against_an_ode_solver_with_asymmetric_forces():
+    from scipy.integrate import solve_ivp
+    m = TwoSidedVehicleModel(TrainParams(cars=(metro_car("T"),)), curve=Curve(R, V, 0.0))
+    it = TwoSidedForceDrivenIntegrator(m)
+    FL = it.F_static_left + np.array([3e3, -1e3, 0.0, 2e3])
+    FR = it.F_static_right + np.array([-2e3, 0.0, 4e3, 1e3])
+    x0 = it.x.copy()
+    for _ in range(500):                                  # 0.05 s, forces constant: ZOH exact
+        it.step(1e-4, FL, FR)
+    n, Minv = m.ndof, np.linalg.inv(m.M)
+    r = m.f - m.B @ np.r_[FL, FR]
+
+    def rhs(t, x):
+        return np.r_[x[n:], Minv @ (r - m.K @ x[:n] - m.C @ x[n:])]
+    sol = solve_ivp(rhs, (0, 0.05), x0, method="DOP853", rtol=1e-12, atol=1e-15)
+    zl, zr = m.wheel_displacements(sol.y[:n, -1])
+    d0l, d0r = m.wheel_displacements(x0[:n])
+    span = np.abs(np.r_[zl - d0l, zr - d0r]).max()
+    # expm vs DOP853 at rtol 1e-12: 1e-8 of the motion is ample (observed 2.6e-13)
+    assert np.abs(np.r_[it.z_left - zl, it.z_right - zr]).max() < 1e-8 * span
+    dphi = sol.y[m.roll_dofs, -1] - x0[m.roll_dofs]
+    assert np.abs(dphi).max() > 1e-5                      # the forces rolled the car
+    assert np.abs(it.x[m.roll_dofs] - sol.y[m.roll_dofs, -1]).max() < 1e-8 * np.abs(dphi).max()
