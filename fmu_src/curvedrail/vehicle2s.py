@@ -423,16 +423,45 @@ class TwoSidedForceDrivenIntegrator:
             bz = m.B[dofs, self.nw:]                    # the right wheels' column (left: +-)
             A, Bin = _first_order(Mb, Kb, Cb, np.column_stack([bz, m.f[dofs]]))
             self._blocks.append((np.concatenate([dofs, self.n + dofs]), A, Bin))
+        # the wheels' rows in the block states [q_b, q_b']: bounce in the vertical, roll in the roll block
+        nv, nr = m.vertical_dofs.size, m.roll_dofs.size
+        self._iz = np.searchsorted(m.vertical_dofs, m.wheel_z_dofs)
+        self._ip = np.searchsorted(m.roll_dofs, m.wheel_roll_dofs)
+        self._nv, self._nr = nv, nr
         self._Minv = np.linalg.inv(m.M)
         self._disc_h, self._disc = None, None
-        self.x = np.zeros(2 * self.n)
-        self.x[:self.n] = q
+        x = np.zeros(2 * self.n)
+        x[:self.n] = q
+        self.x = x
         self.F_left, self.F_right = FL.copy(), FR.copy()
         self.t = 0.0
 
+    @property
+    def x(self) -> np.ndarray:
+        """State [q, q'] (m, rad, m/s, rad/s) in the model's DOF order (a new array)."""
+        x = np.empty(2 * self.n)
+        x[self._blocks[0][0]] = self._xv
+        x[self._blocks[1][0]] = self._xr
+        return x
+
+    @x.setter
+    def x(self, value) -> None:
+        value = np.asarray(value, float)
+        if value.shape != (2 * self.n,):
+            raise ValueError(f"state x has shape {value.shape}, expected ({2 * self.n},)")
+        self._xv, self._xr = value[self._blocks[0][0]], value[self._blocks[1][0]]
+        self._outputs()
+
+    def _outputs(self) -> None:
+        """The wheels' displacements and velocities per side, from the block states."""
+        b0, nv, nr = self.model.b0, self._nv, self._nr
+        z, p = self._xv[self._iz], b0 * self._xr[self._ip]
+        vz, vp = self._xv[nv + self._iz], b0 * self._xr[nr + self._ip]
+        self._out = (z - p, z + p, vz - vp, vz + vp)
+
     def _discretise(self, h: float):
         if h != self._disc_h:
-            self._disc = [(idx, *_zoh(A, Bin, h)) for idx, A, Bin in self._blocks]
+            self._disc = [_zoh(A, Bin, h) for _, A, Bin in self._blocks]
             self._disc_h = h
         return self._disc
 
@@ -441,28 +470,37 @@ class TwoSidedForceDrivenIntegrator:
         FL, FR = np.asarray(F_left, float), np.asarray(F_right, float)
         if FL.shape != (self.nw,) or FR.shape != (self.nw,):
             raise ParameterError(f"F_left, F_right must have {self.nw} values each (one per wheel)")
-        x = np.empty_like(self.x)
-        for (idx, Phi, GF, g1), u in zip(self._discretise(h), (FL + FR, FR - FL)):
-            # vertical block: B = 1 for both sides; roll block: B = -b0 (left), +b0 (right)
-            x[idx] = Phi @ self.x[idx] + GF @ u + g1
-        self.x, self.F_left, self.F_right = x, FL.copy(), FR.copy()
+        (Pv, Gv, gv), (Pr, Gr, gr) = self._discretise(h)
+        # vertical block: B = 1 for both sides; roll block: B = -b0 (left), +b0 (right)
+        xv = Pv @ self._xv
+        xv += Gv @ (FL + FR)
+        xv += gv
+        xr = Pr @ self._xr
+        xr += Gr @ (FR - FL)
+        xr += gr
+        self._xv, self._xr, self.F_left, self.F_right = xv, xr, FL.copy(), FR.copy()
+        self._outputs()
         self.t += h
 
     @property
     def z_left(self) -> np.ndarray:
-        return self.model.wheel_displacements(self.x[:self.n])[0]
+        """Left wheels' displacement at the contact point (m, positive down), a copy."""
+        return self._out[0].copy()
 
     @property
     def z_right(self) -> np.ndarray:
-        return self.model.wheel_displacements(self.x[:self.n])[1]
+        """Right wheels' displacement at the contact point (m, positive down), a copy."""
+        return self._out[1].copy()
 
     @property
     def v_left(self) -> np.ndarray:
-        return self.model.wheel_displacements(self.x[self.n:])[0]
+        """Left wheels' velocity (m/s, positive down), a copy."""
+        return self._out[2].copy()
 
     @property
     def v_right(self) -> np.ndarray:
-        return self.model.wheel_displacements(self.x[self.n:])[1]
+        """Right wheels' velocity (m/s, positive down), a copy."""
+        return self._out[3].copy()
 
     def accelerations(self) -> np.ndarray:
         """Accelerations of every DOF (m/s^2, rad/s^2) at the current state and forces."""
@@ -472,7 +510,7 @@ class TwoSidedForceDrivenIntegrator:
         return self._Minv @ r
 
     def get_state(self) -> dict:
-        return {"x": self.x.copy(), "F_left": self.F_left.copy(), "F_right": self.F_right.copy(), "t": self.t}
+        return {"x": self.x, "F_left": self.F_left.copy(), "F_right": self.F_right.copy(), "t": self.t}
 
     def set_state(self, state: dict) -> None:
         self.x = np.array(state["x"], float)
@@ -497,7 +535,7 @@ def _first_order(M, K, C, Bq):
 
 
 def _zoh(A, B, h):
-    """(Phi, Gamma_F, gamma_1): exact discretisation over h of x' = A x + B [u; 1], u held."""
+    """(Phi, Gamma_u, gamma_1): exact discretisation over h of x' = A x + B [u; 1], u held."""
     n2, m = A.shape[0], B.shape[1]
     Ma = np.zeros((n2 + m, n2 + m))
     Ma[:n2, :n2] = A * h
