@@ -59,7 +59,7 @@ correction (the centres of gravity shift outwards by y_i = T phi, phi the static
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -105,8 +105,9 @@ class RollParams:
 
 
 def metro_roll(car: CarParams | None = None) -> RollParams:
-    """Roll data of the metro car (estimates, see docs/vehicle-two-sided.md): the payload as a
-    layer 2.8 m wide (roll inertia m w^2/12) at 2.0 m."""
+    """Roll data of the metro car: the :class:`RollParams` defaults (estimates and design values,
+    see docs/vehicle-two-sided.md) with the payload of ``car`` as a layer 2.8 m wide (roll
+    inertia m w^2/12)."""
     car = car if car is not None else metro_car("T")
     return RollParams(payload_roll_inertia_kgm2=car.payload_mass_kg * 2.8 ** 2 / 12.0)
 
@@ -387,9 +388,10 @@ def load_transfer_per_side(model: TwoSidedVehicleModel, q=None) -> dict:
 
 
 def quasi_static_summary(model: TwoSidedVehicleModel) -> dict:
-    """Static state of car 1 on rigid, smooth rails with Hertz contact: a_nc, a_n (m/s^2), wheel
-    loads on the inner and outer rail (N, wheels of car 1), load transfer per side (N: 'rigid',
-    'roll', 'total'), rolls of carbody and bogie 1 (rad, positive leaning outwards)."""
+    """Static state of car 1 on rigid, smooth rails with Hertz contact: 'a_nc', 'a_n' (m/s^2),
+    'Q_inner', 'Q_outer' (its 4 wheels' loads on each rail, N), 'dQ_rigid', 'dQ_roll', 'dQ_total'
+    (load transfer per side, N, :func:`load_transfer_per_side`), 'phi_carbody', 'phi_bogie'
+    (rolls of carbody and bogie 1 relative to the track plane, rad, positive leaning outwards)."""
     q, (FL, FR) = model.static_equilibrium()
     s = model.curve.outer_sign
     inner, outer = (FL, FR) if s > 0 else (FR, FL)
