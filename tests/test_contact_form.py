@@ -13,11 +13,6 @@ Case: one trailer car at 50 km/h over the metro track, EN ISO 3095 limit roughne
 front wheel 2 m before the observation point: the whole car passes it (1.96 s to the last wheel
 10 m past it, 19 600 steps of 1e-4 s). Run: PYTHONPATH=fmu_src:cosim pytest tests/test_contact_form.py
 """
-import json
-import os
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +31,8 @@ from railcosim.contact_form import master_for  # noqa: E402
 from railcosim.fmi import Slave  # noqa: E402
 from railcosim.master import Recorder  # noqa: E402
 from railcosim.simulate import default_duration  # noqa: E402
+
+from libcosim_host import run_ssp  # noqa: E402
 
 DT = 1e-4
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plain_fmpy.py"
@@ -211,42 +208,8 @@ def test_plain_fmpy_example_over_the_whole_passby(fmus, reference):
     assert np.abs(res["F"] - ours["F"]).max() <= 1e-9 * np.ptp(ours["F"])
 
 
-_LIBCOSIM = textwrap.dedent("""
-    import json, sys
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
-    log_output_level(CosimLogLevel.ERROR)
-    path, step_ns, n = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-    names = json.loads(sys.argv[4])
-    ex = CosimExecution.from_ssp_file(path, step_ns)
-    dec = lambda s: s.decode() if isinstance(s, bytes) else s
-    idx = {dec(s.name): s.index for s in ex.slave_infos()}
-    vr = {c: {dec(v.name): v.reference for v in ex.slave_variables(idx[c])} for c in idx}
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    rows = []
-    for k in range(n):
-        if not ex.step(1):
-            print("STEP FAILED", k, file=sys.stderr)
-            sys.exit(3)
-        row = []
-        for comp, vars in names:
-            row += list(obs.last_real_values(idx[comp], [vr[comp][x] for x in vars]))
-        rows.append(row)
-    print("ROWS:" + json.dumps(rows))
-    sys.stdout.flush()
-""")
-
-
 def run_libcosim(path, h, n_steps, names):
-    pytest.importorskip("libcosimpy")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    res = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(path), str(int(round(h * 1e9))), str(n_steps),
-                          json.dumps(names)], capture_output=True, text=True, env=env, timeout=600)
-    assert res.returncode == 0, res.stderr[-3000:]
-    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("ROWS:"))
-    return np.array(json.loads(line[5:]))
+    return run_ssp(path, h, n_steps, names)[0]
 
 
 def test_libcosim_runs_the_contact_archive_like_our_master(fmus, reference):

@@ -30,11 +30,6 @@ process and threads) therefore grow, measured: 1e-13 at 20 ms, 3e-7 at 75 ms, 2.
 order 1 at 0.15 s, and from run to run 30x more or less. The comparison covers the first 75 ms
 (150 steps of 5e-4 s); the tolerance is the brief's 0.1 % of each signal's range over that window.
 """
-import json
-import os
-import subprocess
-import sys
-import textwrap
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -51,6 +46,8 @@ from railcosim.fmi import Slave  # noqa: E402
 from railcosim.fmus import build_fmus  # noqa: E402
 from railcosim.master import Master, Recorder  # noqa: E402
 from railcosim.simulate import connections  # noqa: E402
+
+from libcosim_host import run_ssp  # noqa: E402
 
 H, T_END, N = 5e-4, 0.075, 4
 NS = {"ssd": ssp.SSD, "ssc": ssp.SSC, "ssv": ssp.SSV, "osp": ssp.OSP}
@@ -78,44 +75,10 @@ def built(tmp_path_factory):
     mp.undo()
 
 
-_LIBCOSIM = textwrap.dedent("""
-    import json, sys
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
-    log_output_level(CosimLogLevel.ERROR)
-    path, step_ns, n = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-    names = json.loads(sys.argv[4])
-    ex = CosimExecution.from_ssp_file(path, step_ns)          # step size in nanoseconds
-    dec = lambda s: s.decode() if isinstance(s, bytes) else s
-    idx = {dec(s.name): s.index for s in ex.slave_infos()}
-    vr = {c: {dec(v.name): v.reference for v in ex.slave_variables(idx[c])} for c in idx}
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    rows = []
-    for k in range(n):
-        if not ex.step(1):
-            print("STEP FAILED", k, file=sys.stderr)
-            sys.exit(3)
-        row = []
-        for comp, vars in names:
-            row += list(obs.last_real_values(idx[comp], [vr[comp][x] for x in vars]))
-        rows.append(row)
-    print("SLAVES:" + json.dumps(sorted(idx)))
-    print("ROWS:" + json.dumps(rows))
-""")
-
-
 def run_libcosim(path, n_steps):
-    pytest.importorskip("libcosimpy")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    names = [("rail", RAIL_OUT), ("vehicle", VEH_OUT)]
-    res = subprocess.run([sys.executable, "-c", _LIBCOSIM, str(path), str(int(round(H * 1e9))), str(n_steps),
-                          json.dumps(names)], capture_output=True, text=True, env=env, timeout=300)
-    assert res.returncode == 0, res.stderr[-3000:]
-    lines = {ln.split(":", 1)[0]: ln.split(":", 1)[1] for ln in res.stdout.splitlines() if ln.startswith(("ROWS:", "SLAVES:"))}
-    assert json.loads(lines["SLAVES"]) == ["rail", "vehicle"]
-    return np.array(json.loads(lines["ROWS"]))
+    rows, slaves = run_ssp(path, H, n_steps, [("rail", RAIL_OUT), ("vehicle", VEH_OUT)])
+    assert slaves == ["rail", "vehicle"]
+    return rows
 
 
 def run_ours(paths, n_steps, init_order):

@@ -269,8 +269,6 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
     from the user cache) and shipped in resources/greens, so that initialising the FMU with its
     default parameters loads them instead of computing them.
     """
-    from curvedrail.track_model import TrackUnderTrain
-
     static = [float(x) for x in (static_forces if static_forces is not None else np.zeros(n_wheels))]
     if roll_outputs is None:   # the twist outputs come with eccentric contact
         roll_outputs = any(parameters.get(f"wheel.e[{i}]", 0.0) != 0.0 for i in range(1, n_wheels + 1))

@@ -424,7 +424,6 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                     "algorithm": algorithm, "step_s": h, "interface_model": use_interface, "substeps": K,
                     "rail_step_s": dt_rail, "own_kernel_table": bool(getattr(master, "own_table", False)),
                     "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)})
-    from .spectra import band_levels
     bands = summary.pop("_bands")
     if bands is not None:
         write_csv(out_dir / "spectrum.csv", bands.columns(resolved=True))
