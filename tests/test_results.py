@@ -64,8 +64,11 @@ def test_fmu_cache_builds_once_and_links(tmp_path, monkeypatch):
     assert links["rail"].stat().st_ino == a["rail"].stat().st_ino
     fmu_cache.cached("force", "s2", build)
     assert len(builds) == 2
-    for k in range(fmu_cache.KEEP + 2):
+    for k in range(fmu_cache.KEEP + 2):            # builds used just now are not removed ...
         fmu_cache.cached("force", f"x{k}", build)
+    assert len([p for p in fmu_cache.root().iterdir() if (p / "build.json").exists()]) == fmu_cache.KEEP + 4
+    monkeypatch.setattr(fmu_cache, "GRACE_S", -1.0)     # ... those unused for the grace time are
+    fmu_cache.cached("force", "last", build)
     assert len([p for p in fmu_cache.root().iterdir() if (p / "build.json").exists()]) == fmu_cache.KEEP
 
 

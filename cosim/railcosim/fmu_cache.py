@@ -6,7 +6,8 @@ FMUs' source files) and lives in ``<cache>/fmus/<kind>-<stamp>/`` (``<cache>``: 
 (``unpacked/<file stem>/``), which the master loads from without extracting again. A result folder
 gets hard links to the FMUs and the SSP archive (no copy; skipped where the file system has none).
 Builds are made in a temporary folder and renamed into place, so concurrent runs (sweep workers)
-never see half a build; the most recently used :data:`KEEP` builds are kept.
+never see half a build; the most recently used :data:`KEEP` builds are kept (older ones once
+unused for an hour).
 """
 from __future__ import annotations
 
@@ -19,8 +20,9 @@ import zipfile
 from pathlib import Path
 from typing import Callable
 
-#: Builds kept in the cache (the least recently used beyond this are removed).
+#: Builds kept in the cache (the least recently used beyond this are removed once unused for GRACE_S).
 KEEP = 8
+GRACE_S = 3600.0
 #: Marker of a completely unpacked FMU (railcosim.fmi.Slave.load then does not extract it again).
 UNPACKED = ".unpacked-complete"
 
@@ -72,10 +74,14 @@ def _build_into(folder: Path, build):
 
 
 def _prune(keep: Path):
+    """Remove the least recently used builds beyond KEEP, but none used within GRACE_S (a run may
+    still be loading from it)."""
     builds = sorted((p for p in root().iterdir() if p.is_dir() and (p / "build.json").exists() and p != keep),
                     key=lambda p: (p / "build.json").stat().st_mtime, reverse=True)
+    now = time.time()
     for old in builds[KEEP - 1:]:
-        shutil.rmtree(old, ignore_errors=True)
+        if now - (old / "build.json").stat().st_mtime > GRACE_S:
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def unpacked(fmu: Path) -> Path:
