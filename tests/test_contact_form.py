@@ -233,54 +233,33 @@ def test_libcosim_runs_the_contact_archive_like_our_master(fmus, reference):
 
 
 def test_bad_input_is_discarded_and_a_bad_parameter_is_fatal(fmus):
-    """NaN wheel input: fmi2Discard from doStep with the variable named in the log; an invalid
-    parameter: fmi2Fatal at fmi2ExitInitializationMode with the message; the host goes on
-    (a new instance runs afterwards)."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import FMU2Slave, fmi2Discard, fmi2Error, fmi2Fatal
+    """NaN wheel input: fmi2Discard from doStep with the variable and its value named in the
+    log; an invalid parameter: fmi2Error/fmi2Fatal at fmi2ExitInitializationMode with the
+    parameter, its value and the valid range logged; the host goes on (a new instance steps)."""
+    from railcosim.fmi import FMUError
 
-    def status_of(call, *args):
-        try:
-            call(*args)
-            return 0
-        except FMICallException as exc:
-            return exc.status
+    def started(params=None):
+        s = Slave.load("rail", fmus["rail"]).instantiate()
+        s.call("fmi2SetupExperiment", s.fmu.setupExperiment, None, 0.0, None)
+        s.call("fmi2EnterInitializationMode", s.fmu.enterInitializationMode)
+        if params:
+            s.set(list(params), list(params.values()))
+        s.call("fmi2ExitInitializationMode", s.fmu.exitInitializationMode)
+        return s
 
-    path = str(fmus["rail"])
-    md = read_model_description(path)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unzip = extract(path)
-
-    def make():
-        f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="rail", fmiCallLogger=None)
-        f.instantiate(loggingOn=True, callbacks=None)
-        return f
-
-    f = make()
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.exitInitializationMode()
-    f.setReal([vr["z_wheel[2]"]], [float("nan")])
-    assert status_of(f.fmi2DoStep, f.component, 0.0, DT, 1) == fmi2Discard
-    f.terminate()
-    f.fmi2FreeInstance(f.component)
-
-    g = make()
-    g.setupExperiment(startTime=0.0)
-    g.enterInitializationMode()
-    g.setReal([vr["speed"]], [-1.0])
-    assert status_of(g.fmi2ExitInitializationMode, g.component) in (fmi2Error, fmi2Fatal)
-    g.fmi2FreeInstance(g.component)
-
-    h = make()                                           # the host lives: a fresh instance steps
-    h.setupExperiment(startTime=0.0)
-    h.enterInitializationMode()
-    h.exitInitializationMode()
-    assert status_of(h.fmi2DoStep, h.component, 0.0, DT, 1) == 0
-    h.terminate()
-    h.fmi2FreeInstance(h.component)
+    s = started()
+    s.set(["z_wheel[2]"], [float("nan")])
+    with pytest.raises(FMUError) as exc:
+        s.do_step(0.0, DT)
+    assert "discard" in exc.value.status.lower() and "z_wheel[2] = nan is invalid" in " ".join(exc.value.log)
+    s.terminate()
+    with pytest.raises(FMUError) as exc:
+        started({"speed": -1.0})
+    assert ("fatal" in exc.value.status.lower() or "error" in exc.value.status.lower())
+    assert "speed" in " ".join(exc.value.log) and "-1.0" in " ".join(exc.value.log)
+    s = started()                                        # the host lives: a fresh instance steps
+    s.do_step(0.0, DT)
+    s.terminate()
 
 
 def test_compiled_contact_solve_equals_the_numpy_code(reference):
