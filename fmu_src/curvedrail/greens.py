@@ -44,7 +44,7 @@ from .field import expm_fast
 from .params import Track
 from .periodic import PeriodicTrack
 
-CACHE_VERSION = 4      # 4: kernels with the shear-wave tail, observation kernels with their kinks (issue 16)
+CACHE_VERSION = 5      # 4, 5: kernels with the shear-wave tail, observation kernels with their kinks (issue 16)
 
 
 def cache_dir() -> Path:
@@ -248,7 +248,7 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
                 out -= Pi[r] @ Yi[:, r, :]
             for k, (c, p, msel, jl) in enumerate(where[key]):
                 H[c, p, msel] += out[jl, k]
-    if response == "contact" and shear_tail and shear_tail_applies(track.rail, nw * df):
+    if response == "contact" and shear_tail and shear_tail_applies(track, nw * df):
         H += _wheel_shear_tail(track.rail, classes, dx, dt, n_mem, 2.0 * np.pi * nw * df)[:, None, :]
     # sign: the core's force is upward and w up; a downward force gives a downward deflection:
     # the same number, so K is "m of downward deflection per N of downward force". The twist of
@@ -312,13 +312,19 @@ def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int 
     return out
 
 
-def shear_tail_applies(rail, f_top: float) -> bool:
-    """Whether the quadrature's upper frequency f_top (Hz) reaches the shear-wave range in which
-    :func:`_shear_wave_tail` holds: f_top ≥ f_s/2, f_s = √(k_s G A/(ρ I))/(2π) the cut-on of the
-    rail's second wave branch (4.9 kHz for CHN60: δt ≤ 2e-4 s). Below, the rail's receptance above
-    f_top is not yet the shear waves' (it is bending's), and the tail is left out."""
+def shear_tail_applies(track: Track, f_top: float) -> bool:
+    """Whether :func:`_shear_wave_tail` (a free rail's shear waves) holds above the quadrature's
+    upper frequency f_top (Hz): f_top ≥ f_s/2, f_s = √(k_s G A/(ρ I))/(2π) the cut-on of the
+    rail's second wave branch (4.9 kHz for CHN60: δt ≤ 2e-4 s; below, the receptance above f_top
+    is bending's, not yet the shear waves'), and the supports softer there than the rail's shear
+    impedance, |k_v(ω_top)|/ω_top < Z (0.21 Z for the metro pads; stiffer supports reflect the
+    waves within a bay, and the free-rail form does not hold). Otherwise the tail is left out."""
+    rail = track.rail
     f_s = math.sqrt(rail.shear_coef * rail.G * rail.A / (rail.rho * rail.I)) / (2.0 * math.pi)
-    return f_top >= 0.5 * f_s
+    w = 2.0 * math.pi * f_top
+    Z = 2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A)
+    k_v = complex(np.atleast_1d(track.support.vertical_stiffness(np.array([w])))[0])
+    return f_top >= 0.5 * f_s and abs(k_v) / w < Z
 
 
 def _wheel_shear_tail(rail, classes, dx: float, dt: float, n_mem: int, w_top: float) -> np.ndarray:
@@ -952,7 +958,7 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
         if shift:
             K0 += np.real(pt.receptance(x_obs - r_all + shift, x_obs).T @ Z)
     w_top = 2.0 * np.pi * nw * df
-    shear_kink = shear_kink and shear_tail_applies(track.rail, nw * df)
+    shear_kink = shear_kink and shear_tail_applies(track, nw * df)
     if shear_kink:
         K += _shear_wave_tail(track.rail, r_all, dt, n_mem, w_top)
     if shift:
