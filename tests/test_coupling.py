@@ -42,10 +42,13 @@ def _case(cars="T", roughness=None, dt=1e-4, duration=0.2, front=-12.0):
     return case
 
 
-def _same_results(a, b) -> bool:
-    """Whether two run folders hold the same result columns, bit for bit."""
+def _same_results(a, b, rtol: float = 0.0) -> bool:
+    """Whether two run folders hold the same result columns: bit for bit, or within ``rtol`` of
+    each column's largest magnitude."""
     ra, rb = read_results(a), read_results(b)
-    return list(ra) == list(rb) and all(np.array_equal(ra[k], rb[k]) for k in ra)
+    return list(ra) == list(rb) and all(
+        np.array_equal(ra[k], rb[k]) if rtol == 0 else
+        np.max(np.abs(ra[k] - rb[k]), initial=0.0) <= rtol * np.max(np.abs(ra[k]), initial=0.0) for k in ra)
 
 
 def _monolithic(case, n_steps):
@@ -154,7 +157,8 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
     # same linear algebra in another order, equal to round-off (bound 1e-9; measured ~1e-13).
     # The rail's recorded outputs are its own (not the promises made to the vehicle): within
     # 1e-3 of Gauss-Seidel's. With the rail in this process (the same arithmetic, sequentially)
-    # the results are identical.
+    # the results are the same to round-off: 1e-10 of each column's range (the other process's
+    # BLAS may sum in another order; the CSV files compared before held 10 significant digits).
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
     fmus = tmp_path / "fmus"
     pipe = run_simulation(case, tmp_path / "pipe", progress=False, algorithm="pipelined", fmu_dir=fmus, substeps=K)
@@ -176,7 +180,7 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
     local = run_simulation(case, tmp_path / "local", progress=False, algorithm="pipelined", fmu_dir=fmus,
                            rail_process=False, substeps=K)
     assert local.report.error is None
-    assert _same_results(tmp_path / "local", tmp_path / "pipe")
+    assert _same_results(tmp_path / "local", tmp_path / "pipe", rtol=1e-10)
     split = pipe.summary["wall_split_s"]
     assert split["rail.doStep (worker process, in parallel)"] > 0
 
