@@ -7,7 +7,8 @@ rail) on the metro track, coupled monolithically (curvedrail.monolithic.Monolith
 rail's Green's kernels and the vehicle with Hertz contact in one implicit step). Dynamic force of
 the leading wheel F - F_static over t in [t0, t0 + T]: rms total and in octave bands 16 Hz - 2 kHz.
 
-    .venv/bin/python bench/contact_convergence.py --n-xi 16 32 64 0 --dt 1e-4        # 0: every lattice point
+    .venv/bin/python bench/contact_convergence.py --n-xi 16                    # the default tabulation
+    .venv/bin/python bench/contact_convergence.py --n-xi 16 32 64 0 --window 0   # uniform; 0: every lattice point
     .venv/bin/python bench/contact_convergence.py --n-xi 16 --dt 5e-5
     .venv/bin/python bench/contact_convergence.py --n-xi 16 --loss 0.005
 """
@@ -32,14 +33,14 @@ def octave_rms(x, dt):
     return np.array([np.sqrt(p[(f >= c / 2**0.5) & (f < c * 2**0.5)].sum()) for c in OCTAVES])
 
 
-def run(n_xi, dt, loss, t0, T):
+def run(n_xi, dt, loss, t0, T, window=None):
     p = metro_defaults(1)
     p["rail.loss_factor"] = loss
     track = track_from_parameters(p)
     model = VehicleModel(TrainParams(cars=(metro_car("T"),)))
     s0 = -12.0 - np.asarray(model.wheel_offsets_m)
     tic = time.perf_counter()
-    g = greens_table(track, p["speed"], s0, dt, 1e-3, 0.3, n_xi if n_xi > 0 else 10**6)
+    g = greens_table(track, p["speed"], s0, dt, 1e-3, 0.3, n_xi if n_xi > 0 else 10**6, support_window_s=window)
     build = time.perf_counter() - tic
     sol = MonolithicSolver(model, g)
     n = int(round((t0 + T) / g.dt))
@@ -60,12 +61,14 @@ def main():
     ap.add_argument("--loss", type=float, nargs="+", default=[0.02])
     ap.add_argument("--t0", type=float, default=0.3)
     ap.add_argument("--T", type=float, default=1.2)
+    ap.add_argument("--window", type=float, default=None,
+                    help="support_window_s (s) of the kernels' tabulation; default the library's, 0: uniform only")
     a = ap.parse_args()
     print("n_xi      dt    loss  rms_N   " + "  ".join(f"{c:6.0f}" for c in OCTAVES) + "   (octave rms, N)  build_s run_s")
     for loss in a.loss:
         for dt in a.dt:
             for n_xi in a.n_xi:
-                r = run(n_xi, dt, loss, a.t0, a.T)
+                r = run(n_xi, dt, loss, a.t0, a.T, a.window)
                 print(f"{r['n_xi']:4d}  {r['dt']:.1e}  {loss:5.3f}  {r['rms']:6.1f}  "
                       + "  ".join(f"{x:6.1f}" for x in r["oct"])
                       + f"   {r['build_s']:7.1f}{' (cache)' if r['cached'] else ''} {r['run_s']:5.1f}", flush=True)

@@ -3,8 +3,8 @@
 Engine: curvedrail.track_model.TrackUnderTrain (what CurvedRailTrack.fmu steps): the Green's
 kernels under the wheels and the observer at the accelerometer, driven with constant forces equal
 to static wheel loads, on the metro track at the FMU's defaults (R = 400 m, 50 km/h, dt = 1e-4 s,
-tol = 1e-3, rail loss factor 0.02 at 1 kHz, kernels at 16 positions per bay, observation kernels
-d/32 apart with their kinks).
+tol = 1e-3, rail loss factor 0.02 at 1 kHz, kernels at 16 positions per bay and every lattice
+position within 4.8 ms of the support, observation kernels d/32 apart with their kinks).
 Reference: curvedrail.moving.moving_load_response, a different method (Floquet cell sum in closed
 form, inverse FFT at a fixed receiver; no lattice, no kernels, no interpolation). Its displacement
 is sampled at the engine's output times and passed through the same second difference that

@@ -42,9 +42,14 @@ def test_single_wheel_constant_load_static_deflection():
     #   P * Re H0(s, s) (static point receptance at 1 mHz, averaged over the same positions):
     #   the table's truncation; the wheel's inertia adds F variations of m (2 pi 8 Hz)^2 * 7 um
     #   ~ 20 N (3e-4 of P) at the sleeper-passing frequency 8 Hz;
-    # * contact force within 1e-3 of P at every step (the same inertia bound, x3);
-    # * compression z_w - u = G P^(2/3) (Hertz, closed form) within 1e-3 relative
-    #   (F = P (1 +- 1e-3) -> delta within 7e-4).
+    # * contact force within 2e-3 of P at every step: the inertia bound above, plus the kink of
+    #   the deflection under the wheel where it crosses a support (Timoshenko shear and the support
+    #   reaction, docs/kinks.md), whose velocity jump the wheel follows through the Hertz spring:
+    #   with the kernels at every lattice point 1.40e-3 at the crossing, with the default table
+    #   (refined at the support) 1.56e-3; a table with only 16 positions per bay rounded the kink
+    #   off (9.7e-4, within the former bound of 1e-3);
+    # * compression z_w - u = G P^(2/3) (Hertz, closed form) within 1.4e-3 relative
+    #   (F = P (1 +- 2e-3) -> delta within (2/3) 2e-3; measured 1.04e-3).
     P, m_w = 70e3, 710.0
     G = float(contact_constant(0.42))
     wheel = SimpleNamespace(mass=np.array([m_w]), C=np.zeros((1, 1)), K=np.zeros((1, 1)),
@@ -60,8 +65,8 @@ def test_single_wheel_constant_load_static_deflection():
     H0 = np.array([ps.receptance([x], x)[0, 0].real for x in s[:g.M]])   # one bay, repeats
     H0 = np.tile(H0, 3)
     assert abs(u.mean() / (P * H0.mean()) - 1) < 3e-3
-    assert np.max(np.abs(F / P - 1)) < 1e-3
-    assert np.max(np.abs((z - u) / hertz_compression(P, G) - 1)) < 1e-3
+    assert np.max(np.abs(F / P - 1)) < 2e-3
+    assert np.max(np.abs((z - u) / hertz_compression(P, G) - 1)) < 1.4e-3
     assert not out["contact_lost"].any()
 
 

@@ -44,12 +44,17 @@ from .field import expm_fast
 from .params import Track
 from .periodic import PeriodicTrack
 
-CACHE_VERSION = 5      # 4, 5: kernels with the shear-wave tail, observation kernels with their kinks (issue 16)
+CACHE_VERSION = 6      # 4-6: kernels with the shear-wave tail and refined at the support, observation kernels with their kinks (issue 16)
 
 
 def cache_dir() -> Path:
     """Directory of cached Green's function tables (env CURVEDRAIL_CACHE, else ~/.cache/curvedrail)."""
     return Path(os.environ.get("CURVEDRAIL_CACHE", Path.home() / ".cache" / "curvedrail"))
+
+
+#: Default of compute_greens' support_window_s (s): kernels at every lattice position within this
+#: travel time of the support (48 positions each side at the metro case's 1e-4 s; docs/verification.md)
+SUPPORT_WINDOW_S = 0.0048
 
 
 def lattice(spacing: float, speed: float, dt_target: float) -> tuple[int, float, float]:
@@ -129,7 +134,8 @@ def _safe_power(lam: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float, tol: float = 1e-4,
                    memory_s: float = 0.25, n_xi: int = 16, f_max: float | None = None,
-                   chunk: int = 256, offsets=None, response: str = "contact", shear_tail: bool = True) -> GreensTable:
+                   chunk: int = 256, offsets=None, response: str = "contact", shear_tail: bool = True,
+                   support_window_s: float = SUPPORT_WINDOW_S) -> GreensTable:
     """Moving Green's function table for wheels at ``wheel_positions`` (m, at t = 0) moving at
     ``speed`` (m/s) with time step close to ``dt_target`` (s). See the module docstring.
 
@@ -139,6 +145,14 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     unit downward force: ``response='contact'`` tabulates the contact-point displacement (down)
     H_wF + y_j H_wT + y_i (H_φF + y_j H_φT), ``response='phi'`` the twist −(H_φF + y_j H_φT) at
     the shear centre (rad/N). Without offsets 'contact' is the vertical displacement.
+
+    ``support_window_s`` (s): besides the ``n_xi`` equally spaced load positions, the kernels are
+    tabulated at every lattice position within V·support_window_s of the support (the loads cross
+    it within that time of a lattice point at the support): the kernels have kinks in ξ where the
+    load, and where the receiver, crosses a support, and for the lags that carry the dynamic
+    contact force (the first few ms) both sit near it. The periodic spline through the uniform
+    positions alone rounds them off (docs/kinks.md; the smooth-rail contact force's octaves above
+    250 Hz converge with it, docs/verification.md). 0: the uniform positions only.
 
     ``shear_tail``: the kernels' part above the quadrature's upper frequency added from the rail's
     high-frequency receptance (:func:`_wheel_shear_tail`; response 'contact' only, the vertical
@@ -182,6 +196,9 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
                 pair_class[i, j] = keys.setdefault(key, len(keys))
     classes = list(keys)
     q_xi = np.unique(np.round(np.arange(n_xi) * M / n_xi).astype(int)) if n_xi < M else np.arange(M)
+    w_sup = min(M // 2, int(math.ceil(v.nonnegative("support_window_s", support_window_s) / dt - 1e-9)))
+    if len(q_xi) < M and w_sup > 0:      # the lattice positions next to the support (q = 0: the load at +δx/2)
+        q_xi = np.unique(np.r_[q_xi, np.arange(-w_sup, w_sup + 1) % M])
     H = np.zeros((len(classes), len(q_xi), n_mem))
     m = np.arange(n_mem)
     # Geometry of every (class, source position): receiver lattice index g (relative to the start of
@@ -248,7 +265,7 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
                 out -= Pi[r] @ Yi[:, r, :]
             for k, (c, p, msel, jl) in enumerate(where[key]):
                 H[c, p, msel] += out[jl, k]
-    if response == "contact" and shear_tail and shear_tail_applies(track, nw * df):
+    if response == "contact" and shear_tail and shear_tail_applies(track, nw * df, dt):
         H += _wheel_shear_tail(track.rail, classes, dx, dt, n_mem, 2.0 * np.pi * nw * df)[:, None, :]
     # sign: the core's force is upward and w up; a downward force gives a downward deflection:
     # the same number, so K is "m of downward deflection per N of downward force". The twist of
@@ -256,7 +273,8 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     if response == "phi":
         H = -H
     info = {"M": M, "dx_m": dx, "dt_s": dt, "df_Hz": df, "f_max_Hz": float(f[-1] + 0.5 * df),
-            "n_frequencies": nw, "n_xi": len(q_xi), "tol": tol}
+            "n_frequencies": nw, "n_xi": len(q_xi), "n_xi_uniform": int(min(n_xi, M)), "support_window_steps": w_sup,
+            "tol": tol}
     K, pair_class, info = _truncate_and_prune(H, pair_class, tol, info)
     K = _interpolate_xi(K, q_xi, M)
     return GreensTable(M, dx, dt, V, s0, K, pair_class, ell, info)
@@ -312,11 +330,12 @@ def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int 
     return out
 
 
-def shear_tail_applies(track: Track, f_top: float) -> bool:
+def shear_tail_applies(track: Track, f_top: float, dt: float | None = None) -> bool:
     """Whether :func:`_shear_wave_tail` (a free rail's shear waves) holds above the quadrature's
-    upper frequency f_top (Hz): f_top ≥ f_s/2, f_s = √(k_s G A/(ρ I))/(2π) the cut-on of the
-    rail's second wave branch (4.9 kHz for CHN60: δt ≤ 2e-4 s; below, the receptance above f_top
-    is bending's, not yet the shear waves'), and the supports softer there than the rail's shear
+    upper frequency f_top (Hz): f_top and the step's Nyquist frequency 1/(2δt) ≥ f_s/2,
+    f_s = √(k_s G A/(ρ I))/(2π) the cut-on of the rail's second wave branch (4.9 kHz for CHN60:
+    δt ≤ 2e-4 s; below, the receptance above f_top is bending's, not yet the shear waves', and a
+    step longer than the tail's fast part lumps it too coarsely), and the supports softer there than the rail's shear
     impedance, |k_v(ω_top)|/ω_top < Z (0.21 Z for the metro pads; stiffer supports reflect the
     waves within a bay, and the free-rail form does not hold). Otherwise the tail is left out."""
     rail = track.rail
@@ -324,7 +343,7 @@ def shear_tail_applies(track: Track, f_top: float) -> bool:
     w = 2.0 * math.pi * f_top
     Z = 2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A)
     k_v = complex(np.atleast_1d(track.support.vertical_stiffness(np.array([w])))[0])
-    return f_top >= 0.5 * f_s and abs(k_v) / w < Z
+    return f_top >= 0.5 * f_s and (dt is None or 0.5 / dt >= 0.5 * f_s) and abs(k_v) / w < Z
 
 
 def _wheel_shear_tail(rail, classes, dx: float, dt: float, n_mem: int, w_top: float) -> np.ndarray:
@@ -738,12 +757,13 @@ class ExpTailConvolution(Convolution):
 
 
 def table_key(track: Track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max=None,
-              offsets=None, response="contact") -> str:
+              offsets=None, response="contact", support_window_s=None) -> str:
     """Cache key: a hash of everything that determines the table."""
     spec = {"v": CACHE_VERSION, "track": repr(track), "speed": float(speed),
             "wheels": [round(float(x), 12) for x in np.atleast_1d(wheel_positions)],
             "dt": float(dt_target), "tol": float(tol), "memory_s": float(memory_s), "n_xi": int(n_xi),
-            "f_max": None if f_max is None else float(f_max)}
+            "f_max": None if f_max is None else float(f_max),
+            "support_window_s": float(SUPPORT_WINDOW_S if support_window_s is None else support_window_s)}
     if offsets is not None and np.any(np.asarray(offsets) != 0.0) or response != "contact":
         spec["offsets"] = [round(float(x), 12) for x in np.atleast_1d(offsets if offsets is not None else 0.0)]
         spec["response"] = response
@@ -800,15 +820,17 @@ def _from_cache(name: str, folders, compute, save, load):
 
 
 def greens_table(track: Track, speed, wheel_positions, dt_target, tol=1e-4, memory_s=0.25, n_xi=16,
-                 cache=True, f_max=None, offsets=None, response="contact") -> GreensTable:
+                 cache=True, f_max=None, offsets=None, response="contact", support_window_s=None) -> GreensTable:
     """The table from a cache folder if present (file named by :func:`table_key`), else computed
     and cached. ``cache``: True (the user cache), a folder, a list of folders, or False.
     ``f_max`` (Hz, default the Nyquist frequency of the step): upper limit of the frequency
-    integral; above Nyquist it reduces the first-order truncation error (see compute_greens)."""
-    key = table_key(track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max, offsets, response)
+    integral; above Nyquist it reduces the first-order truncation error (see compute_greens).
+    ``support_window_s`` (s, default :data:`SUPPORT_WINDOW_S`): see compute_greens."""
+    sw = SUPPORT_WINDOW_S if support_window_s is None else float(support_window_s)
+    key = table_key(track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max, offsets, response, sw)
     return _from_cache(f"greens-{key}.npz", _cache_dirs(cache),
                        lambda: compute_greens(track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max,
-                                              offsets=offsets, response=response),
+                                              offsets=offsets, response=response, support_window_s=sw),
                        save_table, load_table)
 
 
@@ -958,7 +980,7 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
         if shift:
             K0 += np.real(pt.receptance(x_obs - r_all + shift, x_obs).T @ Z)
     w_top = 2.0 * np.pi * nw * df
-    shear_kink = shear_kink and shear_tail_applies(track, nw * df)
+    shear_kink = shear_kink and shear_tail_applies(track, nw * df, dt)
     if shear_kink:
         K += _shear_wave_tail(track.rail, r_all, dt, n_mem, w_top)
     if shift:
