@@ -32,6 +32,7 @@ import numpy as np
 LIBCOSIM = textwrap.dedent("""
     import json, sys, time
     import numpy as np
+    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
@@ -43,19 +44,23 @@ LIBCOSIM = textwrap.dedent("""
     idx = {dec(s.name): s.index for s in ex.slave_infos()}
     vr = {dec(v.name): v.reference for v in ex.slave_variables(idx["rail"])}
     refs = [vr[f"F_end[{i}]"] for i in range(1, 10_000) if f"F_end[{i}]" in vr]
-    obs = CosimObserver.create_last_value()
+    obs = CosimObserver.create_time_series(buffer_size=n + 16)    # records these variables only, in C
     ex.add_observer(obs)
-    rows = []
+    for r in refs:
+        obs.start_time_series(idx["rail"], r, CosimVariableType.REAL)
     t1 = time.perf_counter()
-    for k in range(n):
-        if not ex.step(1):
-            print("STEP FAILED", k, file=sys.stderr)
-            sys.exit(3)
-        rows.append(obs.last_real_values(idx["rail"], refs))
+    if not ex.step(n):                                              # all steps in one call
+        print("STEP FAILED", file=sys.stderr)
+        sys.exit(3)
     t2 = time.perf_counter()
-    np.save(out, np.array(rows))
+    cols = []
+    for r in refs:
+        _, steps, values = obs.time_series_real_samples(idx["rail"], r, 1, n)
+        cols.append(values)
+    np.save(out, np.array(cols).T)
     print("TIMES:" + json.dumps({"load_s": t1 - t0, "steps_s": t2 - t1}))
 """)
+
 
 
 def main(argv=None):

@@ -768,7 +768,9 @@ class ForceDrivenIntegrator:
         self.t = 0.0
 
     def _discretise(self, h: float):
-        if h != self._disc_h:
+        """(Phi, Gamma_F, Gamma_1) for a step h, made once per step size: a master's step sizes that
+        differ by round-off (libcosim's come from integer nanoseconds) reuse it (relative 1e-9)."""
+        if self._disc_h is None or abs(h - self._disc_h) > 1e-9 * self._disc_h:
             n2, m = 2 * self.n, self.nw + 1
             Ma = np.zeros((n2 + m, n2 + m))
             Ma[:n2, :n2] = self._A * h
