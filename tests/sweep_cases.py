@@ -127,7 +127,7 @@ def test_failed_point_is_reported_and_the_others_complete(runs):
             else:
                 assert math.isnan(float(col["a_peak_m_per_s2"][j]))
         assert list(res.out_dir.glob("sweep_*.png"))
-        assert sum(t["computed"] for t in res.tables) == res.n_tables == 3   # 2 greens (speeds) + 1 obs (same dt)
+        assert sum(t["computed"] for t in res.tables) == res.n_tables == 4   # 2 greens + 2 obs (both tabulated on each speed's lattice)
 
 
 def test_one_and_two_workers_give_identical_results(runs):

@@ -205,7 +205,7 @@ class Master:
         self.init_order = list(init_order or order)
         self.algorithm, self.h, self.parameters = algorithm, float(step), parameters or {}
         self.tol, self.max_iter = tol, max_iter
-        self.t = 0.0
+        self.t, self._t0, self._n = 0.0, 0.0, 0
         # inputs of each slave: arrays of (source slave, source refs, destination refs)
         self._inputs = {}
         for name in self.slaves:
@@ -229,7 +229,7 @@ class Master:
             dst.set_real(dst_refs, src.get_real(src_refs))
 
     def initialize(self, t0: float = 0.0, t_end: float | None = None):
-        self.t = t0
+        self.t, self._t0, self._n = t0, t0, 0       # t_n = t0 + n h, as the pipelined master forms it
         for s in self.slaves.values():     # an FMU in a worker process instantiates meanwhile
             s.instantiate()
         for s in self.slaves.values():
@@ -290,7 +290,8 @@ class Master:
                     self.slaves[n].set_state(states[n])
             for n in self.order:
                 self.slaves[n].free_state(states[n])
-        self.t = t + h
+        self._n += 1
+        self.t = self._t0 + self._n * h
         return sweeps
 
     def _sweep(self, t, h):

@@ -309,8 +309,8 @@ class PipelinedSubstepMaster(PipelinedMaster):
                 ts = _time.perf_counter()
                 rail.do_step(t, h)
                 self.step_wall["rail"] += _time.perf_counter() - ts
-                self._done, self.t = n + 1, t + h
-                recorder.record(t + h, recorder.merge(veh_rec, recorder.read("rail")))
+                self._done, self.t = n + 1, t0 + (n + 1) * h     # t_n = t0 + n h on both paths
+                recorder.record(self.t, recorder.merge(veh_rec, recorder.read("rail")))
                 if not own:
                     C[n + 2] = rail.get_real(self._C_next)
             if bar is not None and n % 100 == 99:

@@ -241,7 +241,7 @@ def table_specs(case: dict) -> dict:
         g_args.append((track, speed, s0, dt, tol, mem, n_xi, f_max, offsets, "phi"))
     _, _, dt_lattice = greens.lattice(track.spacing, speed, dt)
     x_obs = float(p["obs.s"])
-    o_args = (track, x_obs, dt_lattice, tol, mem)
+    o_args = (track, x_obs, dt_lattice, tol, mem, speed)
     out = {f"greens-{greens.table_key(*a)}.npz": ("greens", a) for a in g_args}
     out[f"obs-{greens.observation_key(*o_args)}.npz"] = ("obs", o_args)
     return out
@@ -278,7 +278,7 @@ def compute_table(name: str, kind: str, args: tuple) -> dict:
             if kind == "greens":
                 t = greens.greens_table(*args[:7], cache=[cache], f_max=args[7], offsets=args[8], response=args[9])
             else:
-                t = greens.observation_table(*args, cache=[cache])
+                t = greens.observation_table(*args[:5], cache=[cache], speed=args[5])
         return {"name": name, "computed": not existed, "wall_s": time.perf_counter() - t0,
                 "pid": os.getpid(), "error": None}
     except Exception as exc:
