@@ -1,5 +1,16 @@
 """Test-session settings shared by all test files."""
+import importlib
+import os
+
 import pytest
+
+if os.environ.get("CI"):
+    # In CI every package of the project and its test extra is installed: a test that would skip
+    # because one of them does not import must fail instead (a missing dependency is a defect).
+    def _import_or_fail(modname, minversion=None, reason=None, **kwargs):
+        return importlib.import_module(modname)
+
+    pytest.importorskip = _import_or_fail
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -1,6 +1,6 @@
 """Independent reference models for the verification of the curvedrail core.
 
-Everything here is written from first principles (PHYSICS.md sections 1-3 re-derived by hand),
+Everything here is written from first principles (docs/physics.md re-derived by hand),
 with numpy/scipy only. Nothing in this module imports the code under test except that callers
 pass its parameter objects (RailSection, pads), whose attributes are read as plain numbers.
 
@@ -15,7 +15,7 @@ import scipy.linalg
 
 
 # --------------------------------------------------------------------------------------------
-# Hand-written field matrices (state order of PHYSICS.md: {Q, M_y, M_x, B, w, psi, phi, gamma})
+# Hand-written field matrices (state order of docs/physics.md: {Q, M_y, M_x, B, w, psi, phi, gamma})
 # --------------------------------------------------------------------------------------------
 def shear_modulus(rail) -> float:
     return rail.E / (2.0 * (1.0 + rail.nu))
@@ -57,7 +57,7 @@ def vlasov_matrix(rail, omega: float) -> np.ndarray:
 def curved_matrix8(rail, kappa: float, omega: float) -> np.ndarray:
     """Full 8-state curved matrix assembled from the two straight blocks plus the kappa couplings.
 
-    Couplings (PHYSICS.md 1): M_y' gets -kappa M_x, M_x' gets +kappa M_y (moment equilibrium of a
+    Couplings (docs/physics.md): M_y' gets -kappa M_x, M_x' gets +kappa M_y (moment equilibrium of a
     curved bar), psi' gets -kappa phi (bending strain psi' + kappa phi), phi' gets +kappa psi
     (gamma = phi' - kappa psi).
     """
@@ -74,7 +74,7 @@ def curved_matrix8(rail, kappa: float, omega: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
-# Fork-supported span: sine modes (PHYSICS.md 1), q = [W, Psi, Phi]
+# Fork-supported span: sine modes (docs/physics.md), q = [W, Psi, Phi]
 #   w = W sin(kx), psi = Psi cos(kx), phi = Phi sin(kx)
 # --------------------------------------------------------------------------------------------
 def fork_modal_matrices(rail, kappa: float, k, torsional_inertia: bool = True):

@@ -78,12 +78,12 @@ def test_default_coupling_matches_monolithic(tmp_path):
     # Compared: the force the rail carries over each internal step (vehicle F_sub; monolithic
     # F_rail at 1e-4 s, the trapezoidal mean (F_k + F_k+1)/2, the same quantity).
     # Criterion of issue 6: rms error <= 1 % of the rms dynamic force over t >= 0.05 s (the
-    # first 0.05 s excluded only so the window is not dominated by the start). Measured 0.109 %
-    # (as sequential Gauss-Seidel with the substep model, and as one internal step per
-    # communication step: 0.10 %); what remains is mostly the rail engine's tail fit (8 ms exact
-    # + 16 poles), not the monolithic solver's plain convolution, and the interface model's
-    # omission of the other wheels' force changes within a step. Earlier engines: 0.019 % on
-    # the plain convolution, 0.033 % on the first ExpTailConvolution.
+    # first 0.05 s excluded only so the window is not dominated by the start). Measured 0.132 %
+    # (0.122 % at 2 and 5 substeps); what remains is mostly the rail engine's tail fit (8 ms
+    # exact + 16 poles), not the monolithic solver's plain convolution, and the interface model's
+    # omission of the other wheels' force changes within a step. Asserted: 0.3 %, the claim of
+    # docs/cosimulation.md with a margin of 2.3x for the tail fit, which moves with the Green's
+    # function tabulation (0.109 % with the tabulation before cache version 6).
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
     res = run_simulation(case, tmp_path / "run", progress=False)
     assert res.report.error is None
@@ -101,7 +101,7 @@ def test_default_coupling_matches_monolithic(tmp_path):
     assert dyn > 500.0                                            # the roughness does excite the contact
     err = np.sqrt(np.mean((F_co[1:][sel] - out["F_rail_N"][sel]) ** 2)) / dyn
     print(f"default: coupling error {100 * err:.3f} %")
-    assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
+    assert err < 0.003, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
 @pytest.mark.parametrize("K", [2, 5, 8])
@@ -110,7 +110,8 @@ def test_substep_coupling_matches_monolithic(tmp_path, K):
     # through the substep interface model (exact for each wheel's own force history over the
     # step; the other wheels' forces held at their last value), against the monolithic solver at
     # the rail's internal step 1e-4 s: same case and criterion as above (issue 6: rms error <= 1 %
-    # of the rms dynamic force). Measured 0.13 % (see README, "Substeps"). The recorded rows are
+    # of the rms dynamic force). Measured 0.122 % at K = 2 and 5, 0.132 % at 8; asserted 0.3 % as
+    # above (docs/cosimulation.md, "Substeps"). The recorded rows are
     # one per internal step: the forces of every substep (the vehicle's F_sub), at the
     # monolithic solver's times.
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.2)
@@ -129,7 +130,7 @@ def test_substep_coupling_matches_monolithic(tmp_path, K):
     assert dyn > 500.0
     err = np.sqrt(np.mean((F_co[1:][sel] - out["F_rail_N"][sel]) ** 2)) / dyn
     print(f"substeps {K}: coupling error {100 * err:.3f} %")
-    assert err < 0.01, f"coupling error {100 * err:.3f} % of the dynamic force"
+    assert err < 0.003, f"coupling error {100 * err:.3f} % of the dynamic force"
 
 
 def test_substeps_need_gauss_seidel_with_the_interface_model(tmp_path):
@@ -146,13 +147,13 @@ def test_substeps_need_gauss_seidel_with_the_interface_model(tmp_path):
         run_simulation(case, tmp_path / "run", progress=False, algorithm="gauss-seidel", substeps=99)
 
 
-@pytest.mark.parametrize("K, bound", [(0, 5e-4), (5, 1e-9)])
+@pytest.mark.parametrize("K, bound", [(0, 3e-4), (5, 1e-9)])
 def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bound):
     # The pipelined algorithm (railcosim.pipelined; the default, checked against the monolithic
     # solver above) against sequential Gauss-Seidel with the interface model on the same case.
     # K = 0 (one internal step per communication step, the two-step model): they differ only
     # by the other wheels' lag-0 and lag-1 kernels acting on their force of the step before
-    # (measured 0.002 % of the rms dynamic force; bound 0.05 %). K = 5 (the substep model; the
+    # (measured 0.009 % of the rms dynamic force; bound 0.03 %, 3x). K = 5 (the substep model; the
     # rail states the model of the next step from the forces it is given, before its step): the
     # same linear algebra in another order, equal to round-off (bound 1e-9; measured ~1e-13).
     # The rail's recorded outputs are its own (not the promises made to the vehicle): within

@@ -1,7 +1,7 @@
 """Verification of curvedrail.field (field matrix, transfer matrices, support matrix) and of the
 parameter objects (validation, support models).
 
-References: hand-written matrices of PHYSICS.md 1 (tests/references.py), the Hamiltonian
+References: hand-written matrices of docs/physics.md (tests/references.py), the Hamiltonian
 (reciprocity) structure of the equations, scipy.linalg.expm as a second method, closed forms for
 the Zener loss factor and the 2-dof double-layer support.
 """
@@ -140,7 +140,7 @@ def test_point_support_matrix_and_load_jump_follow_physics_sign_convention():
 
 
 def test_six_state_matrix_is_st_venant_torsion():
-    # 6-state: phi' = M_x/GJ + kappa psi (PHYSICS.md 2), i.e. the 8-state with B = 0, gamma = M_x/GJ.
+    # 6-state: phi' = M_x/GJ + kappa psi (docs/physics.md), i.e. the 8-state with B = 0, gamma = M_x/GJ.
     r6 = replace(CHN60, I_w=0.0)
     w, kap = OMEGAS[2], 1 / 400.0
     A6 = field.field_matrix(r6, kap, w)

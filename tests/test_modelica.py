@@ -1,6 +1,6 @@
 """Tests of the Modelica package modelica/CurvedRailCosim against the Python vehicle model.
 
-No Modelica simulator installs here (DESIGN.md, "Checking Modelica here"): pymoca 0.12 parses and
+No Modelica simulator installs here (docs/modelica.md): pymoca 0.12 parses and
 flattens the package into CasADi expressions, and this file turns them into an ODE and integrates
 it with scipy. The Modelica Standard Library is not loaded: a stub of the unit types the package
 uses (Modelica.Units.SI.*) is written to a temporary folder.

@@ -131,17 +131,20 @@ def test_dynamic_amplification_at_50_kmh_consistent_with_critical_speed():
     daf_cont = w_dm / w_st                             # 0.99703
     lag = V50 * C_PAD / K_PAD                          # 0.165 m
     assert 0.99 < daf_cont < 1.0 and -lag < z_dm < 0.0
-    # the periodic track: peak of the receiver history / static point receptance at x_r.
-    # Tolerance 0.3 % between the discrete and continuous DAF: the static deflections of the two
-    # differ by ~1 % but the ratio dyn/static is a property of the speed ratio and the damping,
-    # which are the same (measured 0.996 vs 0.997, i.e. 0.1 %). V/c_cr << 1: within 1 % of static.
+    # the periodic track: peak of the receiver history / static point receptance at x_r. The
+    # dynamic effect is the reduction 1 - DAF (3.0e-3 on the continuous beam): the discrete track
+    # must show it with the continuous beam's size within a factor 1.5 either way (measured 1.33
+    # above a support, 1.25 mid-bay: discrete against smeared supports, Timoshenko against
+    # Euler). A quasi-static answer (DAF = 1) or one with the sign of inertia (DAF > 1) fails;
+    # V/c_cr << 1 keeps it within 1 % of static.
     ps = PeriodicTrack(TRACK, [1e-3])
     for x_r in (0.0, D / 2):
         r = moving_load_response(TRACK, V50, x_r=x_r, f_max=800.0)
         st = ps.receptance([x_r], x_r)[0, 0].real
         i = int(np.argmax(r.response))
         daf = r.response[i] / st
-        assert abs(daf - daf_cont) < 3e-3, (x_r, daf, daf_cont)
+        ratio = (1.0 - daf) / (1.0 - daf_cont)
+        assert 1 / 1.5 < ratio < 1.5, (x_r, daf, daf_cont, ratio)
         assert 0.99 < daf < 1.0
         behind = r.load_position_m[i] - x_r            # the load has passed x_r at the peak
         assert 0.0 <= behind < lag, behind

@@ -4,7 +4,7 @@ an exponential window) against methods that share none of its numerics.
 (a) Yang, Wu & Yau (2001) curved beam (fork supports, 6-state Timoshenko + St Venant torsion,
     no damping): an independent modal series written here. For fork supports the sine/cosine
     modes w = W sin kx, ψ = Ψ cos kx, φ = Φ sin kx (k = nπ/L) satisfy the end conditions exactly,
-    so each n gives a 3×3 eigenproblem (PHYSICS.md 1, C_t = GJ). The moving load's generalised
+    so each n gives a 3×3 eigenproblem (docs/physics.md, C_t = GJ). The moving load's generalised
     force on W is −(2P/L) sin(kVt) (0 ≤ t ≤ L/V); each undamped mode is integrated in closed form
     (Duhamel), then free vibration after the load leaves. No FFT, no window, no FE mesh, no
     transfer matrices.
@@ -194,7 +194,7 @@ def test_curved_beam_quasi_static_history_equals_static_influence_line():
     p_i = np.interp(s, res.load_position_m, res.phi_rad)
     assert np.max(np.abs(w_i - (-P_YANG * Hw))) <= 2e-3 * np.max(np.abs(P_YANG * Hw))
     assert np.max(np.abs(p_i - (-P_YANG * Hp))) <= 2e-3 * np.max(np.abs(P_YANG * Hp))
-    # curvature softens the vertical response (PHYSICS.md 1)
+    # curvature softens the vertical response (docs/physics.md)
     assert np.max(res.w_down_m) > P_YANG * beam.length**3 / (48 * rail.E * rail.I)
 
 

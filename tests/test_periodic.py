@@ -15,7 +15,7 @@ import references as ref
 from curvedrail import (CHN60, DirectFixation, Kelvin, ParameterError, PeriodicTrack, Track,
                         ballasted_double_layer, metro_direct_fixation)
 
-F_AXLE_HALF = 70e3  # N, half of the 140 kN axle load of the metro case (PHYSICS.md 3)
+F_AXLE_HALF = 70e3  # N, half of the 140 kN axle load of the metro case (docs/physics.md)
 
 
 def _winkler_track(d, kf, cf):
@@ -75,7 +75,7 @@ def test_reciprocity_including_cross_terms():
 
 
 def test_flipping_curvature_keeps_w_and_reverses_phi():
-    # Mirror y -> -y maps kappa -> -kappa, w -> w, phi -> -phi (PHYSICS.md 1); tolerance as above.
+    # Mirror y -> -y maps kappa -> -kappa, w -> w, phi -> -phi (docs/physics.md); tolerance as above.
     f = np.array([2.0, 80.0, 700.0, 2000.0])
     x, xi = np.array([0.0, 0.2, 1.4, -3.1]), 0.2
     p = PeriodicTrack(metro_direct_fixation(150.0), f)
@@ -105,7 +105,10 @@ def test_static_limit_against_winkler_estimate():
     # 3.696 mm under 70 kN. Expected differences: shear flexibility +2.0 % (the continuous
     # Timoshenko reference gives 3.768 mm), discreteness -0.2 % on / +0.2 % between supports
     # ((beta d)^2 = 0.19 but the foundation reaction is smooth), the dashpot at 0.5 Hz 0.07 %,
-    # curvature R = 400 m < 1e-6. Assert +0.5 % .. +4 % vs Euler-Winkler and 1 % vs Timoshenko.
+    # curvature R = 400 m < 1e-6. Measured -0.14 % above a support and +0.22 % mid-bay against
+    # Timoshenko (3.764 and 3.778 mm), +1.8 % and +2.2 % against Euler. Assert +0.5 % .. +4 %
+    # vs Euler-Winkler and 0.4 % vs Timoshenko (the discreteness and the dashpot, 0.3 %, with a
+    # margin).
     trk = metro_direct_fixation(400.0)
     d = trk.spacing
     k = 4.2e6 / d
@@ -116,8 +119,7 @@ def test_static_limit_against_winkler_estimate():
     for xi in (0.0, d / 2):
         w = F_AXLE_HALF * abs(pt.receptance([xi], xi)[0, 0])
         assert 1.005 < w / w_eb < 1.04
-        assert abs(w / w_ti - 1) < 0.01
-        assert 3.6e-3 < w < 3.9e-3  # ~3.7 mm quoted for the paper's metro track
+        assert abs(w / w_ti - 1) < 0.004
 
 
 def test_pinned_pinned_peak_near_single_bay_fork_frequency():

@@ -822,11 +822,17 @@ def test_fused_step_sequence_equals_single_steps(params, tmp_path):
     # part and the observer's buffer wrap around). The same arithmetic in the same order:
     # displacements, observer outputs and the engines' states bit for bit.
     pytest.importorskip("numba")
+    from curvedrail import _jit
+
+    assert _jit.kernels("_jit_rail") is not None, _jit.reason_unavailable   # else both sides are numpy
     a = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     b = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     F = _forces(420, 9)
     a.initialize(F[0])
     b.initialize(F[0])
+    fused_calls = []
+    compiled = a._step_sequence_jit
+    a._step_sequence_jit = lambda *args: fused_calls.append(1) or compiled(*args)   # counts the kernel's calls
     for blk in F.reshape(60, 7, N_WHEELS):
         ua, ub = a.step_sequence(blk), b.step_sequence(blk, fused=False)
         assert np.array_equal(ua, ub) and np.array_equal(a.obs_seq, b.obs_seq)
@@ -836,6 +842,7 @@ def test_fused_step_sequence_equals_single_steps(params, tmp_path):
         for key, x in sa[part].items():
             assert np.array_equal(np.asarray(x), np.asarray(sb[part][key])), (part, key)
     assert np.ptp(a.obs_seq[:, 2]) > 0
+    assert len(fused_calls) == 60            # every block went through the fused kernel
 
 
 def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):

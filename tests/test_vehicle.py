@@ -377,6 +377,7 @@ def test_compiled_substep_with_rail_equals_the_numpy_code():
     assert np.abs(F_a - F_b).max() < 1e-6
     assert jit.integrator.newton_iterations == ref.integrator.newton_iterations > 0
     np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())
+    assert done_by_kernel == [K] * 80        # every step's K substeps in the compiled kernel
 
 
 def test_block_layout_holds_every_nonzero_one_block_per_car():
@@ -425,6 +426,12 @@ def test_substeps_in_one_kernel_call_equal_the_substep_loop():
     jit.initialize(1e-3)
     ref.initialize(1e-3)
     ref.integrator.use_jit = False                 # no kernel: the loop of step_interface
+    from curvedrail import _jit
+
+    assert _jit.kernels("_jit_vehicle") is not None, _jit.reason_unavailable
+    done_by_kernel = []
+    compiled = jit.integrator.substeps_with_rail
+    jit.integrator.substeps_with_rail = lambda *a: done_by_kernel.append(compiled(*a)) or done_by_kernel[-1]
     n, K, dt = jit.n_wheels, 5, 1e-4
     Cp = np.array([[2e-10 * 0.7 ** (m - j) for m in range(K) for j in range(m + 1)]] * n)
     u_a = u_b = np.full(n, 1e-3 + 2e-10 * 7e4)

@@ -1,7 +1,7 @@
 """Case files (TOML): loading and conversion into validated core parameter objects.
 
 A case is a shipped name (``metro_r400``, ``yang2001``: ``railcosim/case_files/*.toml``) or a path to a
-TOML file. The README documents the format; the shipped files are commented examples.
+TOML file. README.md and docs/cli.md document the format; the shipped files are commented examples.
 """
 from __future__ import annotations
 

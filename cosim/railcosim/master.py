@@ -18,7 +18,7 @@ step behind the vehicle in a worker process.)
 For the wheel–rail pair the order is (vehicle, rail): the vehicle steps on the rail state at t and
 outputs the mean contact force over the step, which the rail then applies over the same step.
 Connecting the rail's interface model (u_free, C) to the vehicle makes Gauss–Seidel implicit in the
-contact (see README: "coupling").
+contact (docs/cosimulation.md).
 """
 from __future__ import annotations
 

@@ -173,7 +173,7 @@ def coupling_mapping(case: dict, vehicle: Slave) -> dict:
 
 
 def connections(rail: Slave, vehicle: Slave, n: int, interface: bool, mapping: dict | None = None) -> list[Connection]:
-    """The wiring by variable names (DESIGN.md): the vehicle's mean force over the step -> F, u ->
+    """The wiring by variable names (docs/cosimulation.md): the vehicle's mean force over the step -> F, u ->
     u_rail, v -> v_rail; with ``interface`` also the rail's interface model u_free -> u_rail_free,
     C -> C_rail. ``mapping``: the vehicle-side names (see DEFAULT_MAPPING)."""
     m = mapping or coupling_mapping({}, vehicle)

@@ -1,6 +1,6 @@
 """Non-linear Hertz wheel/rail contact after Zhai.
 
-Contact law (Zhai, *Vehicle-Track Coupled Dynamics*; PHYSICS.md section 3)::
+Contact law (Zhai, *Vehicle-Track Coupled Dynamics*; docs/physics.md)::
 
     F = (delta / G) ** 1.5   for delta > 0,   F = 0 otherwise,
 

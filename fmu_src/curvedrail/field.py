@@ -1,6 +1,6 @@
 """Field matrix of the out-of-plane curved Timoshenko beam and its transfer matrices.
 
-State vector (PHYSICS.md section 1, the paper's order), 8-state Vlasov model with warping::
+State vector (docs/physics.md, the paper's order), 8-state Vlasov model with warping::
 
     S = {Q, M_y, M_x, B, w, psi, phi, gamma}
 
@@ -64,7 +64,7 @@ def layout_for(rail: RailSection) -> StateLayout:
 
 
 def state_scale(rail: RailSection, length: float) -> np.ndarray:
-    """Diagonal D of the scaling S = D S~ (PHYSICS.md 2): forces by EI/L^k, rotations by 1/L."""
+    """Diagonal D of the scaling S = D S~ (docs/physics.md): forces by EI/L^k, rotations by 1/L."""
     EI, L = rail.E * rail.I, float(length)
     if rail.has_warping:
         return np.array([EI / L**3, EI / L**2, EI / L**2, EI / L, 1.0, 1.0 / L, 1.0 / L, 1.0 / L**2])
@@ -182,7 +182,7 @@ def expm_fast(M: np.ndarray, theta: float = 0.5, order: int = 12) -> np.ndarray:
 
 
 def point_support_matrix(layout: StateLayout, k_v, k_roll=None, scale: np.ndarray | None = None) -> np.ndarray:
-    """Support point matrix P with S+ = P S−: ΔQ = k_v w, ΔM_x = k_roll phi (PHYSICS.md 1).
+    """Support point matrix P with S+ = P S−: ΔQ = k_v w, ΔM_x = k_roll phi (docs/physics.md).
 
     k_v (N/m) and k_roll (N·m/rad) are arrays over frequency; with ``scale`` (D of
     :func:`state_scale`) the matrix acts on scaled states.

@@ -26,7 +26,7 @@ class LateralSection:
     shear_coef: lateral shear coefficient (k_y GA is the lateral shear stiffness); z_head: height
     of the top of the head above the SC (where lateral wheel forces act, m); z_foot: height of the
     rail base (where the fastener holds the rail; negative, below the SC); e_c: height of the
-    centroid (= mass centre) above the SC. CHN60 defaults (PHYSICS.md 3): 0.5, 0.134, −0.042, 0.039.
+    centroid (= mass centre) above the SC. CHN60 defaults (docs/physics.md): 0.5, 0.134, −0.042, 0.039.
     """
 
     shear_coef: float = 0.5

@@ -36,7 +36,7 @@ last octave [f_max/2, f_max] (this equals the remaining tail beyond f_max when |
 decay set by the Timoshenko shear kink of the influence line at the receiver; conservative for
 faster decay); spatial (Filon) error from the same integral on every second node, (u_h − u_2h)/3.
 
-Signs: the core's w is positive up and φ positive about the tangent e_x (PHYSICS.md 1). The
+Signs: the core's w is positive up and φ positive about the tangent e_x (docs/physics.md). The
 output keeps these state signs (``w_*_m`` is negative under a downward load) and adds
 ``w_down_*_m`` = −w (deflection, positive down) for convenience.
 """

@@ -1,6 +1,6 @@
 """Parameter objects of the rail, its supports and the track (SI units, validated on creation).
 
-Presets (see ``../shared/PHYSICS.md`` section 3):
+Presets (see ``../shared/docs/physics.md`` section 3):
 - :data:`CHN60`: the Chinese 60 kg/m rail (GB 2585).
 - :func:`metro_direct_fixation`: the paper's metro track, fasteners 0.625 m apart directly fixed on
   a slab, k_r = 4.2 MN/m, c_r = 0.05 MN·s/m, curve radius 400 m.
@@ -89,7 +89,7 @@ class RailSection:
 
 
 #: CHN60 rail (GB 2585): 60.64 kg/m, A = 77.45 cm², I = 3217 cm⁴, I_lat = 524 cm⁴, E = 2.059e11 Pa.
-#: J, I_w, e_sc from section analysis of a fitted profile (PHYSICS.md: ±5 %, ±25 %).
+#: J, I_w, e_sc from section analysis of a fitted profile (docs/physics.md: ±5 %, ±25 %).
 CHN60 = RailSection(
     name="CHN60",
     E=2.059e11,
@@ -229,7 +229,7 @@ class DirectFixation:
 class DoubleLayer:
     """Pad k_r*, sleeper mass M_s (kg, per rail), ballast/subgrade k_sb* (per rail seat).
 
-    k_v = k_r* (k_sb* − M_s ω²)/(k_r* + k_sb* − M_s ω²) (the paper's Eq. 24, PHYSICS.md 1). The
+    k_v = k_r* (k_sb* − M_s ω²)/(k_r* + k_sb* − M_s ω²) (the paper's Eq. 24, docs/physics.md). The
     roll restraint is that of the pad alone (the sleeper does not roll about the rail axis).
     """
 

@@ -7,7 +7,7 @@ difference of its two wheels' vertical motion). 17 DOFs per car, ordered
 Secondary springs (bogie side <-> carbody) at lateral +-b_s, primary springs (axle box <->
 bogie frame) at +-b_p, wheel/rail contact points at +-b0; every spring a linear spring with a
 viscous damper in parallel, the values of :class:`~curvedrail.vehicle.CarParams` per bogie side
-and per axle box (the README's reading of the paper's Table 1): the full car has 4 x k_s and
+and per axle box (docs/physics.md's reading of the paper's Table 1): the full car has 4 x k_s and
 8 x k_p, so each side of this car is exactly the half vehicle of :mod:`curvedrail.vehicle`.
 
 Conventions (a right-handed body frame x forward, y right, z down; SI units):

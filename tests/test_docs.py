@@ -1,0 +1,118 @@
+"""The docs cannot drift from the code: every command, flag, file, test and link they name exists.
+
+Scans README.md, CHANGELOG.md and docs/*.md. Independent of the code's own idea of itself: the
+flags are taken from the argparse parser the console script uses (what ``--help`` prints), the
+paths from the file system, the tests from their source, the anchors from the headings.
+"""
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
+TOP = ("fmu_src/", "cosim/", "tests/", "bench/", "examples/", "docs/", "modelica/", ".ci/")
+# paths that are written by a run, not shipped (the docs name them as outputs)
+OUTPUTS = ("out/", "DIR/", "~/", "resources/", "binaries/", "env/")
+
+
+def _code_spans(text: str) -> list[str]:
+    """Inline code spans and the lines of fenced blocks."""
+    spans = []
+    for block in re.findall(r"```[^\n]*\n(.*?)```", text, flags=re.S):
+        spans.extend(block.splitlines())
+    text = re.sub(r"```[^\n]*\n.*?```", "", text, flags=re.S)
+    spans.extend(re.findall(r"`([^`\n]+)`", text))
+    return spans
+
+
+def _subcommands():
+    import argparse
+
+    from railcosim.cli import build_parser
+
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return {name: {s for a in p._actions for s in a.option_strings} for name, p in action.choices.items()}
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading."""
+    s = re.sub(r"[`*]", "", heading.strip().lower())
+    s = re.sub(r"[^\w\- ]", "", s)
+    return s.replace(" ", "-")
+
+
+def _anchors(path: Path) -> set[str]:
+    text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)
+    return {_slug(h) for h in re.findall(r"^#+ (.+)$", text, flags=re.M)}
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_commands_and_flags_exist(doc):
+    subs = _subcommands()
+    bad = []
+    for span in _code_spans(doc.read_text()):
+        for m in re.finditer(r"(?:^|[\s/])curvedrail ([a-z-]+)((?:\s+[^|#]*)?)", span):
+            sub, rest = m.group(1), m.group(2)
+            if sub not in subs:
+                if sub not in ("SUB-COMMAND",):   # the placeholder of the usage line
+                    bad.append(f"curvedrail {sub}")
+                continue
+            try:
+                words = shlex.split(rest.replace("[", " ").replace("]", " ").replace("|", " "))
+            except ValueError:
+                words = rest.split()
+            for w in words:
+                flag = w.split("=")[0]
+                if flag.startswith("--") and flag not in subs[sub]:
+                    bad.append(f"curvedrail {sub} {flag}")
+    assert not bad, f"{doc.name} names commands or flags the CLI does not have: {sorted(set(bad))}"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_named_files_and_tests_exist(doc):
+    bad = []
+    for span in _code_spans(doc.read_text()):
+        for tok in re.findall(r"[\w./-]+(?:::[\w\[\]-]+)?", span):
+            tok = tok.rstrip(".")
+            if not tok.startswith(TOP) or any(tok.startswith(o) for o in OUTPUTS):
+                continue
+            path, _, test = tok.partition("::")
+            if any(c in path for c in "*<>{}") or not (ROOT / path).exists():
+                if "*" not in path:
+                    bad.append(tok)
+                continue
+            if test:
+                name = test.split("[")[0]
+                if not re.search(rf"^\s*(?:async )?def {re.escape(name)}\(", (ROOT / path).read_text(), flags=re.M):
+                    bad.append(tok)
+    assert not bad, f"{doc.name} names files or tests that do not exist: {sorted(set(bad))}"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_links_and_anchors_resolve(doc):
+    bad = []
+    text = re.sub(r"```.*?```", "", doc.read_text(), flags=re.S)
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+://", target) or not re.match(r"^(?:#|[\w.-]*[./])", target):
+            continue                            # a web link, or maths such as h[m](ξ)
+        path, _, anchor = target.partition("#")
+        dest = (doc.parent / path).resolve() if path else doc
+        if not dest.exists():
+            bad.append(target)
+        elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest):
+            bad.append(target)
+    assert not bad, f"{doc.name} links to missing files or headings: {bad}"
+
+
+def test_readme_is_for_a_newcomer():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 260, f"README.md has {len(lines)} lines (about 250 is the rule)"
+    ci = (ROOT / ".ci" / "run").read_text()
+    first, second = lines[3], lines[4]             # the two commands, under the title
+    assert "curvedrail demo" in first and "pytest" in second
+    assert second.split("&&")[-1].strip() in ci and '".[test]"' in ci
