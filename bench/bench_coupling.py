@@ -310,6 +310,8 @@ def main(argv=None):
     ap.add_argument("--form", choices=("force", "contact"), default="force", help="coupling form")
     ap.add_argument("--plain", action="store_true", help="force form: only plain jacobi and gauss-seidel (no "
                                                          "interface variables, no rollback)")
+    ap.add_argument("--interface", action="store_true", help="force form: only gauss-seidel with the interface "
+                                                             "model (and its matched row above 1e-4 s)")
     a = ap.parse_args(argv)
     steps = [float(x) for x in a.steps.split(",")]
     if a.form == "contact":
@@ -321,7 +323,8 @@ def main(argv=None):
         out.with_suffix(".json").write_text(json.dumps(res, indent=1, default=str))
         return
     a.out = a.out or str(Path(__file__).with_name("coupling_table.md"))
-    res = study(steps, a.duration, a.settle, a.fmu_root, algos=ALGOS[:2] if a.plain else ALGOS,
+    algos = ALGOS[:2] if a.plain else ALGOS[2:3] if a.interface else ALGOS
+    res = study(steps, a.duration, a.settle, a.fmu_root, algos=algos,
                 save=Path(a.out).with_suffix(".npz"))
     md = table_md(res)
     print(md)

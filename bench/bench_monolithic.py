@@ -1,7 +1,8 @@
 """Benchmark of the monolithic vehicle-track reference (curvedrail.monolithic).
 
 The metro pass-by of the reference paper: 6 cars (T-M-T-M-M-T) at 50 km/h on the R = 400 m
-direct-fixation track, combined ISO 3095 limit rail roughness, Green's functions from
+direct-fixation track of the metro case (its rail loss factor 0.02 at 1 kHz included: the undamped
+rail rings near its pinned-pinned frequency and loses contact), combined ISO 3095 limit rail roughness, Green's functions from
 greens_table (default cache; the first run computes and caches them). Prints the real-time
 factor (wall time / simulated time) split into the rail (Green's function convolution) and
 the vehicle (vehicle integrator + implicit contact iteration).
@@ -15,7 +16,6 @@ import time
 
 import numpy as np
 
-from curvedrail import metro_direct_fixation
 from curvedrail import roughness as rg
 from curvedrail.greens import greens_table
 from curvedrail.monolithic import MonolithicSolver
@@ -28,8 +28,10 @@ def main(argv=None):
     ap.add_argument("--dt", type=float, default=1e-4, help="target time step (s)")
     a = ap.parse_args(argv)
     V = 50.0 / 3.6
+    from railcosim import cases
+
     model = VehicleModel(metro_train())
-    track = metro_direct_fixation(400.0)
+    track = cases.track_from(cases.load_case("metro_r400"))       # the metro case's damped rail
     s0 = model.wheel_positions(0.0)
     t0 = time.perf_counter()
     table = greens_table(track, V, s0, a.dt)

@@ -217,3 +217,20 @@ def test_derivatives_against_closed_form(f_Hz):
     for a in (a_v, a_u):
         assert abs(a[0] - a_exact[0]) <= (w * h) ** 2 * peak
         assert abs(a[-1] - a_exact[-1]) <= (w * h) ** 2 * peak
+
+
+def test_numpy_periodogram_equals_scipy_signal():
+    # The band levels' periodogram is numpy.fft for the rectangular and Hann windows (to keep
+    # scipy.signal's import out of every run). Reference: scipy.signal.periodogram with the same
+    # settings, odd and even lengths (the Nyquist bin is not doubled). Same formula, another FFT
+    # and summation order: 1e-12 of the largest bin.
+    from scipy import signal
+
+    rng = np.random.default_rng(4)
+    for n in (999, 1000):
+        x = rng.standard_normal(n) + 0.3
+        for window in ("boxcar", "hann"):
+            f, p = sp._periodogram(x, 2000.0, window)
+            f_ref, p_ref = signal.periodogram(x, fs=2000.0, window=window, detrend=False, scaling="density")
+            np.testing.assert_allclose(f, f_ref, rtol=1e-14)
+            np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-12 * p_ref.max())

@@ -75,11 +75,18 @@ class Recorder:
         if not hasattr(self, "_plan"):   # never attached: the run failed in initialisation
             out.update({f"{s}.{n}": np.zeros(0) for s, n in self.variables})
             return out
-        data = np.array(self.rows) if self.rows else np.zeros((0, sum(len(n) for *_, n in self._plan)))
+        width = sum(len(n) for *_, n in self._plan)
+        data = np.array(self.rows).reshape(len(self.rows), width) if self.rows else np.zeros((0, width))
+        return self._columns(out, data)
+
+    def _columns(self, out: dict, data: np.ndarray, by_column: bool = False) -> dict:
+        """``out`` with one contiguous array per recorded variable from ``data`` (rows, columns),
+        or (columns, rows) if ``by_column``."""
+        cols = data if by_column else np.ascontiguousarray(data.T)
         k = 0
         for s, _, names in self._plan:
             for n in names:
-                out[f"{s.name}.{n}"] = data[:, k] if len(data) else np.zeros(0)
+                out[f"{s.name}.{n}"] = cols[k]
                 k += 1
         return out
 
@@ -110,6 +117,7 @@ class SubstepRecorder(Recorder):
         flat = [(s.name, n) for s, _, names in self._plan for n in names]
         self._hold = np.array([x in self.hold for x in flat], dtype=bool)
         self._steps, self._count, self._prev = [], 0, None
+        self._tblocks, self._cblocks = [], []      # the rows made of the steps, block by block (by column)
 
     def reads(self):
         return super().reads() + list(getattr(self, "_sub_plan", []))
@@ -154,23 +162,34 @@ class SubstepRecorder(Recorder):
         T0 = np.r_[t_prev, T[:-1]]
         P0 = np.vstack([p_prev, P[:-1]])
         frac = np.arange(1, K + 1) / K                                      # (K,)
-        block = P0[:, None, :] + frac[None, :, None] * (P - P0)[:, None, :]   # (steps, K, columns)
-        block = np.where(self._hold, P[:, None, :], block)
-        block[:, :, self._sub_cols] = SUB.transpose(0, 2, 1)
+        width = P.shape[1]
+        is_sub = np.zeros(width, bool)
+        is_sub[self._sub_cols] = True
+        lin, held = ~is_sub & ~self._hold, ~is_sub & self._hold
+        cols = np.empty((width, len(T), K))                                 # column by column
+        cols[lin] = P0.T[lin][:, :, None] + (P - P0).T[lin][:, :, None] * frac
+        cols[held] = P.T[held][:, :, None]
+        cols[self._sub_cols] = SUB.transpose(1, 0, 2)
         times = T0[:, None] + frac[None, :] * (T - T0)[:, None]
         times[:, -1] = T
         idx = self._count + np.arange(1, len(T) * K + 1)
         keep = idx % self.every == 0
         self._count += len(T) * K
-        self.times.extend(times.ravel()[keep].tolist())
-        self.rows.extend(block.reshape(-1, block.shape[-1])[keep])
+        sel = slice(None) if keep.all() else keep
+        self._tblocks.append(times.ravel()[sel])
+        self._cblocks.append(cols.reshape(width, -1)[:, sel])
         self._prev = T[-1], P[-1]
         self._steps = []
 
     def result(self) -> dict[str, np.ndarray]:
         if getattr(self, "_steps", None):
             self._rows_of_steps()
-        return super().result()
+        if not getattr(self, "_cblocks", None):
+            return super().result()
+        width = self._cblocks[0].shape[0]
+        out = {"time_s": np.concatenate([np.asarray(self.times, dtype=float)] + self._tblocks)}
+        start = np.array(self.rows).reshape(len(self.rows), width).T
+        return self._columns(out, np.hstack([start] + self._cblocks), by_column=True)
 
 
 @dataclass

@@ -25,14 +25,16 @@ pysoundfile, pyoctaveband, tabulate and six for what is here a few lines, design
 band filters at the full sampling rate without decimation (ill-conditioned for 1-20 Hz bands at
 the co-simulation's kHz rates) and bins its FFT band sums by whole bins; `phonometry` (the IEC
 61260-1 successor of PyOctaveBand, which is now a shim for it) needs Python >= 3.13 while this
-project supports 3.11. So this module builds on numpy.fft and scipy.signal only.
+project supports 3.11. So this module builds on numpy.fft and scipy.signal only. The rectangular
+and Hann periodograms of the band levels are numpy.fft directly: importing scipy.signal costs
+about 0.9 s and 0.2 s more at the interpreter's exit, a tenth of the demo's whole job;
+`tests/test_spectra.py` checks them against scipy.signal.periodogram.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal as _sig
 
 __all__ = [
     "ACCELERATION_REFERENCE_M_S2",
@@ -136,10 +138,21 @@ def band_power_from_psd(f_Hz, psd_per_Hz, bands: ThirdOctaveBands) -> np.ndarray
 
 
 def _periodogram(x: np.ndarray, fs_Hz: float, window: str):
-    """One-sided periodogram (units^2/Hz) of x; its integral is the window-weighted mean square."""
-    f, p = _sig.periodogram(x, fs=fs_Hz, window=window, detrend=False,
-                            return_onesided=True, scaling="density")
-    return f, p
+    """One-sided periodogram (units^2/Hz) of x; its integral is the window-weighted mean square.
+
+    scipy.signal.periodogram(x, fs_Hz, window, detrend=False, scaling='density'): for 'boxcar'
+    and 'hann' (periodic, as scipy.signal.get_window makes it) computed here with numpy.fft,
+    p_k = c_k |X_k|^2 / (fs sum w^2), c_k = 2 but for 0 Hz and the Nyquist bin; other windows
+    through scipy.signal."""
+    n = len(x)
+    if window in ("boxcar", "hann"):
+        w = np.ones(n) if window == "boxcar" else 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)
+        p = np.abs(np.fft.rfft(x * w)) ** 2 / (fs_Hz * np.sum(w * w))
+        p[1:n // 2 + 1 if n % 2 else n // 2] *= 2.0
+        return np.fft.rfftfreq(n, 1.0 / fs_Hz), p
+    from scipy import signal
+
+    return signal.periodogram(x, fs=fs_Hz, window=window, detrend=False, return_onesided=True, scaling="density")
 
 
 @dataclass(frozen=True)
@@ -218,7 +231,9 @@ def psd(x, fs_Hz: float, segment_s: float | None = None, window: str = "hann",
     """
     x = np.asarray(x, dtype=float)
     nperseg = len(x) if segment_s is None else min(len(x), int(round(segment_s * fs_Hz)))
-    f, p = _sig.welch(x, fs=fs_Hz, window=window, nperseg=nperseg,
+    from scipy import signal
+
+    f, p = signal.welch(x, fs=fs_Hz, window=window, nperseg=nperseg,
                       noverlap=int(overlap * nperseg), detrend=False, scaling="density")
     return f, p
 
@@ -247,7 +262,9 @@ def running_rms(x, fs_Hz: float, window_s: float = 0.125, kind: str = "exponenti
     x2 = x * x
     if kind == "exponential":
         a = np.exp(-1.0 / (fs_Hz * window_s))
-        ms = _sig.lfilter([1.0 - a], [1.0, -a], x2)
+        from scipy import signal
+
+        ms = signal.lfilter([1.0 - a], [1.0, -a], x2)
     elif kind == "rectangular":
         n = max(1, int(round(window_s * fs_Hz)))
         c = np.concatenate(([0.0], np.cumsum(x2)))
