@@ -116,3 +116,82 @@ def test_readme_is_for_a_newcomer():
     first, second = lines[3], lines[4]             # the two commands, under the title
     assert "curvedrail demo" in first and "pytest" in second
     assert second.split("&&")[-1].strip() in ci and '".[test]"' in ci
+
+
+# ------------------------------------------------------------------------------------------------
+# The FMU variable tables in the docs against the model descriptions of real builds
+# ------------------------------------------------------------------------------------------------
+_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
+              "calculated parameter": "calculatedParameter"}
+
+
+def _base(name: str) -> str:
+    return re.sub(r"\[[^\]]*\]", "[]", name)
+
+
+def _doc_table(doc: Path, heading: str) -> dict:
+    """{base name or 'prefix.*': causality} from the first two cells of the variable table under
+    ``heading`` (the next heading of the same or a higher level ends it)."""
+    text = doc.read_text()
+    start = text.index(heading)
+    level = heading.split(" ")[0]
+    end = min((text.find(f"\n{h} ", start + 1) for h in ("#", "##", "###")[:len(level)]
+               if text.find(f"\n{h} ", start + 1) > 0), default=len(text))
+    names = {}
+    for row in re.findall(r"^\| (`.+?) \| ([a-z ]+?)(?: \(|\s*\|)", text[start:end], flags=re.M):
+        causality = _CAUSALITY[row[1].strip()]
+        for name in re.findall(r"`([^`]+)`", row[0]):
+            names[_base(name)] = causality
+    return names
+
+
+def _check_table(doc: Path, heading: str, fmu: Path, only_in_some_builds=()):
+    from fmpy import read_model_description
+
+    documented = _doc_table(doc, heading)
+    prefixes = tuple(n[:-1] for n in documented if n.endswith(".*"))
+    actual = {}
+    for v in read_model_description(str(fmu)).modelVariables:
+        actual.setdefault(_base(v.name), v.causality)
+    missing = sorted(n for n in documented if not n.endswith(".*") and n not in actual
+                     and n not in only_in_some_builds)
+    undocumented = sorted(n for n in actual if n not in documented and not n.startswith(prefixes))
+    wrong = sorted(f"{n}: {documented[n]} in the docs, {c} in the FMU" for n, c in actual.items()
+                   if n in documented and documented[n] != c)
+    assert not (missing or undocumented or wrong), (
+        f"{doc.name} '{heading}' against {fmu.name}: documented but not in the FMU {missing}; "
+        f"in the FMU but not documented {undocumented}; causality differs {wrong}")
+
+
+@pytest.fixture(scope="module")
+def force_fmus(tmp_path_factory):
+    pytest.importorskip("pythonfmu")
+    from fmu_builds import small_fmus
+
+    return small_fmus(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def contact_fmus(tmp_path_factory):
+    pytest.importorskip("pythonfmu")
+    from fmu_builds import small_case
+    from railcosim import build
+
+    out = tmp_path_factory.mktemp("docs_contact_fmus")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CURVEDRAIL_CACHE", str(tmp_path_factory.mktemp("docs_contact_greens")))
+        return build.build_contact_fmus(small_case(), out)
+
+
+def test_rail_fmu_table_lists_every_variable(force_fmus):
+    # phi[i] exists only in builds with eccentric contact (wheel.e[i] != 0), as its row says
+    _check_table(ROOT / "docs" / "fmus.md", "## The rail FMU", force_fmus / "CurvedRailTrack.fmu",
+                 only_in_some_builds=("phi[]",))
+
+
+def test_vehicle_fmu_table_lists_every_variable(force_fmus):
+    _check_table(ROOT / "docs" / "fmus.md", "## The vehicle FMU", force_fmus / "MetroTrain.fmu")
+
+
+def test_contact_form_table_lists_every_variable(contact_fmus):
+    _check_table(ROOT / "docs" / "cosimulation.md", "## The contact form's contract", contact_fmus["rail"])
