@@ -377,7 +377,6 @@ def test_compiled_substep_with_rail_equals_the_numpy_code():
     assert np.abs(F_a - F_b).max() < 1e-6
     assert jit.integrator.newton_iterations == ref.integrator.newton_iterations > 0
     np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())
-    assert done_by_kernel == [K] * 80        # every step's K substeps in the compiled kernel
 
 
 def test_block_layout_holds_every_nonzero_one_block_per_car():
@@ -450,6 +449,7 @@ def test_substeps_in_one_kernel_call_equal_the_substep_loop():
     assert np.abs(F_a - F_b).max() < 1e-6
     assert jit.integrator.newton_iterations == ref.integrator.newton_iterations > 0
     np.testing.assert_allclose(jit.integrator.x, ref.integrator.x, rtol=0, atol=1e-12 * np.abs(ref.integrator.x).max())
+    assert done_by_kernel == [K] * 80        # every step's K substeps in the compiled kernel
 
 
 def test_car_accelerations_equal_the_full_evaluation():
