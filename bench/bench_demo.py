@@ -63,10 +63,11 @@ def main(duration=None, step=None, algorithm=None, substeps=None):
 
 
 def end_to_end(runs: int = 2):
-    """``curvedrail demo --out DIR`` as a user runs it, from the command's start to its exit: into a
-    new folder, then into the same folder again (warm caches: the first call of this function warms
-    them). Prints the wall time of each and its split from results.json (summary.job_split_s);
-    'start-up, imports and checks' is the rest (the interpreter, the imports, the input checks)."""
+    """``curvedrail demo --out DIR`` as a user runs it, from the command's start to its last file
+    (the newest modification time in DIR) and to its exit: into a new folder, then into the same
+    folder again (warm caches: the first call of this function warms them). Prints the wall time
+    of each and its split from results.json (summary.job_split_s); 'start-up, imports and checks'
+    is the rest before the last file (the interpreter, the imports, the input checks)."""
     import json
     import os
     import shutil
@@ -81,18 +82,22 @@ def end_to_end(runs: int = 2):
     ref = machine_reference()
     rows = []
     for label, folder in [("new folder", tmp / "new")] + [("same folder again", tmp / "new")] * (runs - 1):
-        t0 = time.perf_counter()
+        t0, wall0 = time.perf_counter(), time.time()
         subprocess.run(cmd + ["demo", "--out", str(folder), "--no-progress"], check=True, capture_output=True)
         total = time.perf_counter() - t0
+        last = max(p.stat().st_mtime for p in folder.iterdir() if p.is_file()) - wall0
         meta = json.loads((folder / "results.json").read_text())["summary"]
         split = dict(meta["job_split_s"])
-        split = {"start-up, imports and checks": total - sum(split.values()), **split}
-        rows.append((label, total, split, meta["t_end_s"]))
-    for label, total, split, T in rows:
-        print(f"curvedrail demo --out DIR ({label}): {total:.1f} s from the command to its last file for {T:.2f} s "
-              f"simulated (ratio {total / T:.2f})")
+        split = {"start-up, imports and checks": last - sum(split.values()), **split,
+                 "interpreter exit (after the last file)": total - last}
+        rows.append((label, total, last, split, meta["t_end_s"], meta.get("plots_wall_s")))
+    for label, total, last, split, T, plots in rows:
+        print(f"curvedrail demo --out DIR ({label}): {last:.1f} s from the command to its last file, {total:.1f} s "
+              f"to its exit, for {T:.2f} s simulated (ratios {last / T:.2f}, {total / T:.2f})")
         for k, v in split.items():
-            print(f"  {k:36s} {v:6.2f} s")
+            print(f"  {k:40s} {v:6.2f} s")
+        if plots is not None:
+            print(f"  (the plots took {plots:.2f} s in their own process, beside the results)")
     size = (tmp / "new" / "results.h5").stat().st_size
     print(f"  results.h5: {size / 1e6:.1f} MB; machine reference {ref:.2f} s (0.78 s when quiet)")
     shutil.rmtree(tmp, ignore_errors=True)

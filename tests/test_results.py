@@ -7,6 +7,7 @@ build counter (the cache must not build twice).
 """
 import csv
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -113,3 +114,55 @@ def test_run_without_histories_writes_only_what_the_summary_needs(tmp_path):
     spec = read_csv(tmp_path / "point" / "spectrum.csv")
     assert len(spec["level_dB"]) > 0 and np.all(np.isfinite(spec["level_dB"]))
     assert spec["lower_frequency_Hz"].min() > 1 / 0.05 * 0.2
+
+
+def _short_run(tmp_path, name="run"):
+    from railcosim import cases
+    from railcosim.simulate import run_simulation
+
+    case = cases.load_case("metro_r400")
+    case["train"].update({"cars": "T", "front_position_m": -1.0})
+    case["simulation"].update({"dt_s": 5e-4, "substeps": 0, "algorithm": "gauss-seidel"})
+    return run_simulation(case, tmp_path / name, duration=0.05, progress=False, link_fmus=False)
+
+
+@pytest.mark.filterwarnings("ignore")
+def test_plots_are_drawn_beside_the_results(tmp_path):
+    """The plots are drawn in a child process while the results are written (plots.PlotJob):
+    every figure is there and readable as PNG after the run, and results.json records the
+    plotting's wall time and no error."""
+    pytest.importorskip("pythonfmu")
+    res = _short_run(tmp_path)
+    for name in ("acceleration.png", "contact_forces.png"):
+        data = (res.out_dir / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+    meta = json.loads((res.out_dir / "results.json").read_text())["summary"]
+    assert "plot_error" not in meta and meta["plots_wall_s"] > 0
+    assert (res.out_dir / "results.h5").stat().st_size > 0
+
+
+@pytest.mark.filterwarnings("ignore")
+@pytest.mark.parametrize("how", ["raises", "dies"])
+def test_a_failing_plot_loses_no_result(tmp_path, monkeypatch, how):
+    """A plot that raises, or a plotting process that dies outright, is reported in results.json's
+    summary.plot_error; the results (results.h5, the summary's figures) are complete."""
+    pytest.importorskip("pythonfmu")
+    import os
+
+    from railcosim import plots
+
+    def broken(*args):
+        if how == "raises":
+            raise RuntimeError("no ink")
+        os._exit(3)                 # in the child on Linux; elsewhere the test is meaningless
+
+    if how == "dies" and not sys.platform.startswith("linux"):
+        pytest.skip("the plots run in a child process on Linux only")
+    monkeypatch.setattr(plots, "plot_simulation", broken)
+    res = _short_run(tmp_path)
+    meta = json.loads((res.out_dir / "results.json").read_text())["summary"]
+    assert ("no ink" if how == "raises" else "exit code 3") in meta["plot_error"]
+    assert meta["F_peak_N"] > 1e4                  # the summary's figures are there (a static load of ~70 kN)
+    from railcosim.results import read_results
+    cols = read_results(res.out_dir)
+    assert len(cols["time_s"]) == len(res.columns["time_s"]) > 50

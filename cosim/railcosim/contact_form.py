@@ -137,9 +137,6 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
     cols = _columns(recorder.result())
-    write_results(out_dir, cols, csv)
-    (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
-                                                 for line in master.slaves[name].log))
     summary = summarize(cols, case, h * every)
     if note:
         summary["algorithm_note"] = note
@@ -150,15 +147,22 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     bands = summary.pop("_bands")
     if bands is not None:
         write_csv(out_dir / "spectrum.csv", bands.columns(resolved=True))
-    write_metadata(out_dir / "results.json", case,
-                   {"job": "simulate", "coupling_form": "contact", "algorithm": algorithm, "step_s": h,
-                    "rail_step_s": dt, "duration_s": T, "record_every": every,
-                    "fmus": {k: str(v) for k, v in paths.items()}},
-                   summary=summary, error=report.error, failed_fmu=report.failed_fmu,
-                   failed_time_s=report.failed_time, steps=report.steps)
-    try:
-        from .plots import plot_simulation
-        plot_simulation(out_dir, cols, summary, bands, case)
-    except Exception as exc:  # a plotting problem must not lose the results
-        summary["plot_error"] = repr(exc)
+    from .plots import PlotJob
+    plots = PlotJob(out_dir, cols, summary, bands, case)     # beside the results
+    write_results(out_dir, cols, csv)
+    (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
+                                                 for line in master.slaves[name].log))
+
+    def metadata():
+        write_metadata(out_dir / "results.json", case,
+                       {"job": "simulate", "coupling_form": "contact", "algorithm": algorithm, "step_s": h,
+                        "rail_step_s": dt, "duration_s": T, "record_every": every,
+                        "fmus": {k: str(v) for k, v in paths.items()}},
+                       summary=summary, error=report.error, failed_fmu=report.failed_fmu,
+                       failed_time_s=report.failed_time, steps=report.steps)
+    metadata()                                       # the results are out before the plots are awaited
+    err = plots.finish()
+    if err:
+        summary["plot_error"] = err
+        metadata()
     return SimulationResult(out_dir, cols, summary, report)

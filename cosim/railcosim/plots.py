@@ -1,6 +1,8 @@
 """Plots of a co-simulation result (PNG): what a track engineer looks at first."""
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -123,3 +125,58 @@ def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict)
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
     return paths
+
+
+def _plot_child(conn, args) -> None:
+    """The forked child of :class:`PlotJob`: the plots, then None or the error's repr to the parent."""
+    try:
+        plot_simulation(*args)
+        conn.send(None)
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which keeps its results
+        conn.send(repr(exc))
+    finally:
+        conn.close()
+
+
+class PlotJob:
+    """:func:`plot_simulation` beside the caller's own work: in a forked child process on Linux (the
+    child gets the result columns without a copy and leaves without the interpreter's teardown),
+    at :meth:`finish` in this process elsewhere. A failure in the child cannot touch the caller's
+    results; :meth:`finish` returns it as text."""
+
+    def __init__(self, out_dir: Path, cols: dict, summary: dict, bands, case: dict):
+        self._args = (out_dir, cols, summary, bands, case)
+        self._t0 = time.perf_counter()
+        self._proc = None
+        self.wall_s = 0.0           #: from the start to the last plot (s)
+        if sys.platform.startswith("linux"):
+            import multiprocessing
+
+            ctx = multiprocessing.get_context("fork")
+            try:
+                self._conn, child = ctx.Pipe(duplex=False)
+                self._proc = ctx.Process(target=_plot_child, args=(child, self._args), daemon=True, name="plots")
+                self._proc.start()
+                child.close()
+            except OSError:         # no process to be had: plot in this one at finish()
+                self._proc = None
+
+    def finish(self) -> str | None:
+        """Wait for the plots; None, or the error (text) that stopped them."""
+        if self._proc is None:
+            try:
+                plot_simulation(*self._args)
+                err = None
+            except Exception as exc:  # a plotting problem must not lose the results
+                err = repr(exc)
+        else:
+            try:
+                err = self._conn.recv()
+            except EOFError:
+                err = "no answer"
+            self._proc.join()
+            self._conn.close()
+            if self._proc.exitcode != 0:
+                err = f"the plotting process ended with exit code {self._proc.exitcode} ({err})"
+        self.wall_s = time.perf_counter() - self._t0
+        return err

@@ -411,12 +411,6 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     job["co-simulation"] = wall
     tick = time.perf_counter()
     cols = _columns(recorder.result())
-    if histories:
-        write_results(out_dir, cols, csv)
-    (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
-                                                 for line in master.slaves[name].log))
-    job["results"] = time.perf_counter() - tick
-    tick = time.perf_counter()
     summary = summarize(cols, case, (dt_rail if K else h) * every)
     if note:
         summary["algorithm_note"] = note
@@ -428,7 +422,17 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     if bands is not None:
         write_csv(out_dir / "spectrum.csv", bands.columns(resolved=True))
     job["spectra and summary"] = time.perf_counter() - tick
-    summary["job_split_s"] = job
+    plots = None
+    if histories:                                    # the plots beside the results (plots.PlotJob)
+        from .plots import PlotJob
+        plots = PlotJob(out_dir, cols, summary, bands, case)
+    tick = time.perf_counter()
+    if histories:
+        write_results(out_dir, cols, csv)
+    (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
+                                                 for line in master.slaves[name].log))
+    results_s = time.perf_counter() - tick
+    summary["job_split_s"] = job                     # wall time of the job's phases (s)
 
     def metadata():
         write_metadata(out_dir / "results.json", case,
@@ -438,15 +442,15 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                         "interface_model": use_interface, "fmus": {k: str(v) for k, v in paths.items()}},
                        summary=summary, error=report.error, failed_fmu=report.failed_fmu,
                        failed_time_s=report.failed_time, steps=report.steps)
-    metadata()                                       # the results are out before any plotting
-    if histories:
+    job["results"] = results_s
+    metadata()                                       # the results are out before the plots are awaited
+    if plots is not None:
         tick = time.perf_counter()
-        try:
-            from .plots import plot_simulation
-            plot_simulation(out_dir, cols, summary, bands, case)
-        except Exception as exc:  # a plotting problem must not lose the results
-            summary["plot_error"] = repr(exc)
-        job["plots"] = time.perf_counter() - tick
+        err = plots.finish()
+        if err:
+            summary["plot_error"] = err
+        job["plots (the rest after the results)"] = time.perf_counter() - tick
+        summary["plots_wall_s"] = plots.wall_s       # the whole plotting, beside the results
         metadata()
     return SimulationResult(out_dir, cols, summary, report)
 
