@@ -67,7 +67,8 @@ def _run(offsets, tol=1e-3):
     a_ref[2:] = (u_ref[2:] - 2.0 * u_ref[1:-1] + u_ref[:-2]) / dt**2   # obs.a's difference, one step late
     t1, t2 = (X_OBS - 10.0 - s_front) / V, (X_OBS + 10.0 - (s_front - offsets[-1])) / V
     sel = (t >= t1) & (t < t2)
-    return {"dt": dt, "obs": tr.obs_seq[sel], "u_ref": u_ref[sel], "a_ref": a_ref[sel]}
+    return {"dt": dt, "t": t[sel], "obs": tr.obs_seq[sel], "u_ref": u_ref[sel], "a_ref": a_ref[sel],
+            "s_front": s_front, "p": p}
 
 
 @pytest.fixture(scope="module")
@@ -149,3 +150,39 @@ def test_displacement_under_a_moving_wheel_within_0p2_percent_of_static():
     print("errors / static:", np.round(np.array(errs) / static, 6), "modulation", np.ptp(refs) / static)
     assert np.ptp(refs) / static > 2e-3                     # the modulation is there to be checked
     assert np.all(np.abs(errs) < 2e-3 * static)
+
+
+def test_the_demo_plots_reference_is_the_exact_solution_on_the_run_s_grid(one_car):
+    # railcosim.exact gives the spectrum plot's second curve: the exact solution for the case's
+    # train with constant static loads, on the record's times (its own window, started on the
+    # record's grid through moving_load_response's s0), through obs.a's second difference.
+    # References: (1) the engine the rail FMU steps (one_car: the metro car's 4 wheels), obs.u
+    # within 0.5 % of its peak as test_observation_displacement... asserts for the engine;
+    # (2) the same solution aligned by this module's own reference window (u_ref, a_ref): the
+    # same Floquet sum with another window start, so equal to the truncation of the spectra
+    # (1e-6 of the peak asserted, measured 3e-9; the engine 2.1e-3), and its bands within 0.01 dB.
+    from railcosim import cases
+    from railcosim.build import rail_parameters_from_case
+    from railcosim.exact import constant_load_response
+    from curvedrail.vehicle import VehicleModel
+
+    case = cases.load_case("metro_r400")
+    case["train"].update({"cars": "T", "front_position_m": one_car["s_front"]})
+    offs = np.asarray(VehicleModel(cases.train_from(case)).wheel_offsets_m)
+    assert np.allclose(offs, CAR)
+    p_case = rail_parameters_from_case(case, one_car["s_front"] - offs)
+    track_keys = [k for k in p_case if k.startswith(("rail.", "track.", "pad.", "sleeper.", "ballast.", "support."))]
+    diff = {k: (p_case[k], one_car["p"].get(k)) for k in track_keys + ["obs.s"] if p_case[k] != one_car["p"].get(k)}
+    assert len(track_keys) > 10 and not diff, diff     # the case's track is the engine's
+    P = VehicleModel(cases.train_from(case)).static_wheel_loads()
+    assert np.ptp(P) < 1e-9 * P[0]               # equal loads: the fixture's 70 kN scales
+    u, a = constant_load_response(case, one_car["t"], one_car["dt"])
+    u, a = u * F_STATIC / P[0], a * F_STATIC / P[0]
+    peak = np.abs(one_car["u_ref"]).max()
+    err_engine = np.abs(u - one_car["obs"][:, 0]).max() / peak
+    err_ref = np.abs(u - one_car["u_ref"]).max() / peak
+    print(f"u against the engine {err_engine:.2e}, against the fixture's reference {err_ref:.2e} of the peak")
+    assert err_engine < 5e-3 and err_ref < 1e-6
+    La, Lr = _bands(a, one_car["dt"]).level_dB, _bands(one_car["a_ref"], one_car["dt"]).level_dB
+    ok = np.isfinite(Lr)
+    assert np.abs(La[ok] - Lr[ok]).max() < 0.01

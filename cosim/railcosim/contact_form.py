@@ -97,7 +97,8 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
                            duration: float | None = None, record_every: int | None = None, progress: bool = True,
                            fmu_dir: Path | None = None, csv: bool = False):
     """``curvedrail simulate`` of the contact form: results, spectra and plots as the force form's."""
-    from .simulate import SimulationResult, _columns, default_duration, summarize, unpack_dirs, wall_split
+    from .simulate import (SimulationResult, _columns, default_duration, reference_bands, spectrum_columns, summarize,
+                           unpack_dirs, wall_split)
 
     sim = case.get("simulation", {})
     asked = algorithm
@@ -145,10 +146,11 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
                     "interface_model": False, "substeps": 0, "fmu_wall_s": report.step_wall_s,
                     "wall_split_s": wall_split(wall, report, master)})
     bands = summary.pop("_bands")
+    reference = reference_bands(case, cols, dt, h * every, bands, summary)
     if bands is not None:
-        write_csv(out_dir / "spectrum.csv", bands.columns(resolved=True))
+        write_csv(out_dir / "spectrum.csv", spectrum_columns(bands, reference))
     from .plots import PlotJob
-    plots = PlotJob(out_dir, cols, summary, bands, case)     # beside the results
+    plots = PlotJob(out_dir, cols, summary, bands, case, reference)     # beside the results
     write_results(out_dir, cols, csv)
     (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
                                                  for line in master.slaves[name].log))

@@ -17,6 +17,10 @@ def _plt():
     return plt
 
 
+#: Highest 1/3-octave band (Hz) in which the rail's acceleration is verified against the exact
+#: solution (tests/test_fidelity.py); the spectrum plot shades the bands above it.
+VERIFIED_UP_TO_HZ = 2500.0
+
 #: Points drawn per line at most: the signals are decimated to their min/max envelope per pixel
 #: column for drawing only (the analysis always uses every sample).
 DRAW_POINTS = 4000
@@ -63,7 +67,9 @@ def car_passing_times(case: dict) -> np.ndarray:
     return (x_obs - (cases.front_position(case) - off)) / V
 
 
-def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict) -> list[Path]:
+def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict, reference=None) -> list[Path]:
+    """acceleration.png, spectrum.png (with ``reference``, the constant-load levels in the same
+    bands, as a second curve), contact_forces.png in out_dir."""
     plt = _plt()
     out_dir = Path(out_dir)
     t = cols["time_s"]
@@ -91,7 +97,17 @@ def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict)
         fig, ax = plt.subplots(figsize=(10, 4.5))
         ok = np.isfinite(bands.level_dB)
         x = np.arange(ok.sum())
-        ax.bar(x, bands.level_dB[ok], color="tab:blue")
+        ax.bar(x, bands.level_dB[ok], color="tab:blue", label="co-simulation (vehicle dynamics, contact forces)")
+        if reference is not None:
+            ax.plot(x, np.asarray(reference.level_dB)[ok], "k_-", ms=14, mew=2, lw=0.8,
+                    label="exact moving-load solution, constant static wheel loads")
+        hi = np.asarray(bands.bands.centre_Hz)[ok] > VERIFIED_UP_TO_HZ * 1.01
+        if hi.any():
+            ax.axvspan(x[hi][0] - 0.5, x[-1] + 0.5, color="0.85", zorder=0,
+                       label=f"above {VERIFIED_UP_TO_HZ / 1000:g} kHz: the rail model is not verified")
+        lv = np.asarray(bands.level_dB)[ok]
+        ax.set_ylim(max(0.0, np.nanmin(lv) - 10.0), np.nanmax(lv) + 16.0)
+        ax.legend(loc="upper left", fontsize=8)
         ax.set_xticks(x)
         ax.set_xticklabels(np.array(bands.bands.label)[ok], rotation=90, fontsize=7)
         ax.set_xlabel("1/3-octave band centre frequency (Hz)")
@@ -144,8 +160,8 @@ class PlotJob:
     at :meth:`finish` in this process elsewhere. A failure in the child cannot touch the caller's
     results; :meth:`finish` returns it as text."""
 
-    def __init__(self, out_dir: Path, cols: dict, summary: dict, bands, case: dict):
-        self._args = (out_dir, cols, summary, bands, case)
+    def __init__(self, out_dir: Path, cols: dict, summary: dict, bands, case: dict, reference=None):
+        self._args = (out_dir, cols, summary, bands, case, reference)
         self._t0 = time.perf_counter()
         self._proc = None
         self.wall_s = 0.0           #: from the start to the last plot (s)

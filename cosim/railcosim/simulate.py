@@ -419,13 +419,14 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                     "rail_step_s": dt_rail, "own_kernel_table": bool(getattr(master, "own_table", False)),
                     "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)})
     bands = summary.pop("_bands")
+    reference = reference_bands(case, cols, dt_rail, (dt_rail if K else h) * every, bands, summary) if histories else None
     if bands is not None:
-        write_csv(out_dir / "spectrum.csv", bands.columns(resolved=True))
+        write_csv(out_dir / "spectrum.csv", spectrum_columns(bands, reference))
     job["spectra and summary"] = time.perf_counter() - tick
     plots = None
     if histories:                                    # the plots beside the results (plots.PlotJob)
         from .plots import PlotJob
-        plots = PlotJob(out_dir, cols, summary, bands, case)
+        plots = PlotJob(out_dir, cols, summary, bands, case, reference)
     tick = time.perf_counter()
     if histories:
         write_results(out_dir, cols, csv)
@@ -488,6 +489,31 @@ def passby_window(case: dict, t: np.ndarray) -> tuple[float, float]:
     t1 = (x_obs - 2.0 - s_front) / V
     t2 = (x_obs + 2.0 - (s_front - model.wheel_offsets_m[-1])) / V
     return max(t1, float(t[0])), min(t2, float(t[-1]))
+
+
+def reference_bands(case: dict, cols: dict, dt: float, record_dt: float, bands, summary: dict):
+    """The 1/3-octave levels of the rail under the case's train with constant static loads
+    (railcosim.exact) in the run's bands and pass-by window, or None. A failure is reported in
+    ``summary['reference_error']``, not raised: the curve is an extra, the run's results stay."""
+    if bands is None or "passby_window_s" not in summary:
+        return None
+    try:
+        from .exact import constant_load_bands
+
+        return constant_load_bands(case, cols["time_s"], dt, record_dt, bands, summary["passby_window_s"])
+    except Exception as exc:  # noqa: BLE001 - see the docstring
+        summary["reference_error"] = repr(exc)
+        return None
+
+
+def spectrum_columns(bands, reference=None) -> dict:
+    """spectrum.csv's columns: the resolved bands, with the constant-load reference's level
+    (level_constant_loads_dB) beside the run's when there is one."""
+    cols = bands.columns()
+    if reference is not None:
+        cols["level_constant_loads_dB"] = reference.level_dB
+    keep = np.isfinite(np.asarray(bands.level_dB, dtype=float))
+    return {k: np.asarray(v)[keep] for k, v in cols.items()}
 
 
 def summarize(cols: dict, case: dict, dt: float) -> dict:

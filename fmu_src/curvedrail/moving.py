@@ -92,12 +92,13 @@ def _decay_length(track: Track, f_low: float, tol: float = 1e-6, response: str =
 
 def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0.0, 1.0),),
                          Omega: float = 0.0, f_max: float | None = None, duration: float | None = None,
-                         response: str = "w", tol: float = 1e-6) -> MovingLoadResult:
+                         response: str = "w", tol: float = 1e-6, s0: float | None = None) -> MovingLoadResult:
     """Response at x_r to loads moving at ``speed`` (m/s), as a time history.
 
     ``loads``: (offset behind the first load in m, amplitude in N, positive down) pairs, e.g. a
     train's axles; a harmonic load F cos(Ω t) when Omega (rad/s) ≠ 0. The middle of the train
-    passes x_r at the middle of the window. Chosen automatically and reported in ``settings``: the window
+    passes x_r at the middle of the window, unless ``s0`` (m) gives the first load's position at
+    t = 0 (the response must have decayed at both ends of the window). Chosen automatically and reported in ``settings``: the window
     T (the influence length on both sides plus the train, ×1.5), Δf = 1/T, f_max (default the larger
     of 50 V/d and 200 Hz, at most 5 kHz) and the spectral content in the top 10 % of the band
     (an estimate of the truncation error).
@@ -120,7 +121,9 @@ def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0
     f[0] = 1e-4 * df  # the DC bin: the spectrum is smooth at 0
     pt = PeriodicTrack(track, f)
     a_mid = 0.5 * (offs.max() + offs.min())
-    s0 = x_r - 0.5 * T * V + a_mid   # the middle of the train passes x_r at T/2
+    if s0 is None:
+        s0 = x_r - 0.5 * T * V + a_mid   # the middle of the train passes x_r at T/2
+    s0 = v.finite("s0_m", s0)
     spec = np.zeros(nf + 1, dtype=complex)
     for sign in ((1.0,) if Omega == 0.0 else (1.0, -1.0)):
         U = moving_load_spectrum(pt, x_r, V, sign * Omega, s0, response)
