@@ -42,13 +42,28 @@ def _bands(x, dt):
     return band_levels(x, 1.0 / dt, third_octave_bands(1.0, 2500.0))
 
 
-def _run(offsets, tol=1e-3):
+def _spread(offsets, F, patch):
+    """The loads F at ``offsets`` spread over a contact patch of length ``patch`` (m): 48 point
+    loads per wheel at the nodes of the Gauss–Chebyshev rule of the second kind, the semi-ellipse
+    p(ξ) ∝ √(1 − (ξ/b)²)'s own quadrature (exact for polynomials of degree 95 in ξ), offsets
+    shifted by b so that the first load is the front wheel's patch edge."""
+    if patch == 0.0:
+        return list(zip(offsets, F))
+    b, j = 0.5 * patch, np.arange(1, 49)
+    xi, w = b * np.cos(j * np.pi / 49), np.sin(j * np.pi / 49) ** 2
+    w /= w.sum()
+    return [(o + b - x, f * wj) for o, f in zip(offsets, F) for x, wj in zip(xi, w)]
+
+
+def _run(offsets, tol=1e-3, patch=0.0):
     """Engine and reference for wheels at ``offsets`` behind the front wheel, which starts 12 m
-    before the observation point. Returns dict of time, obs (u, v, a), reference u and a."""
+    before the observation point; with a contact patch of length ``patch`` (m) the engine's
+    obs.contact_patch and the reference's load spread over it (_spread). Returns dict of time,
+    obs (u, v, a), reference u and a."""
     offsets = np.asarray(offsets, dtype=float)
     s_front = X_OBS - 12.0
     p = metro_defaults(len(offsets), s_front - offsets)
-    p["obs.s"], p["solver.tol"] = X_OBS, tol
+    p["obs.s"], p["solver.tol"], p["obs.contact_patch"] = X_OBS, tol, patch
     tr = TrackUnderTrain(p, len(offsets))
     F = np.full(len(offsets), F_STATIC)
     dt = tr.dt
@@ -58,8 +73,8 @@ def _run(offsets, tol=1e-3):
     t = (np.arange(n) + 1) * dt
     span = 2 * 21.875 + offsets[-1]                                # decay length (1e-6) on both sides + the car
     T = max(3.0, np.ceil(11.0 * span / V) / 10.0)                  # T f_max integer: samples 1/(2 f_max) apart
-    ref = moving_load_response(tr.track, V, X_OBS, list(zip(offsets, F)), f_max=F_REF_MAX, duration=T)
-    t_ref = (ref.load_position_m - s_front) / V                     # engine time of each reference sample
+    ref = moving_load_response(tr.track, V, X_OBS, _spread(offsets, F, patch), f_max=F_REF_MAX, duration=T)
+    t_ref = (ref.load_position_m - 0.5 * patch - s_front) / V       # engine time of each reference sample
     j = np.rint((t - t_ref[0]) / (t_ref[1] - t_ref[0])).astype(int)
     assert np.abs(t_ref[j] - t).max() < 1e-9                        # the grids coincide (no interpolation)
     u_ref = ref.response[j]
@@ -186,3 +201,50 @@ def test_the_demo_plots_reference_is_the_exact_solution_on_the_run_s_grid(one_ca
     La, Lr = _bands(a, one_car["dt"]).level_dB, _bands(one_car["a_ref"], one_car["dt"]).level_dB
     ok = np.isfinite(Lr)
     assert np.abs(La[ok] - Lr[ok]).max() < 0.01
+
+
+def test_contact_patch_spreads_the_kinks_as_the_exact_solution_for_a_spread_load(one_wheel):
+    # obs.contact_patch = 11 mm (the metro wheel's Hertz patch at 70 kN, docs/kinks.md): the
+    # observer spreads every kink of its kernels over the patch's semi-elliptic pressure in
+    # closed form (greens.spread_abs). Reference: the exact solution for the load spread over
+    # the patch as 48 point loads (_spread). One wheel. The same tolerances as the point load
+    # (test_observation_acceleration_bands_against_the_exact_solution), and the patch's own
+    # effect must be large where it is asserted (the spread load 4-25 dB below the point load's
+    # exact bands from 1.25 kHz up), so that the check has teeth. obs.u within 0.5 % of its peak.
+    r = _run([0.0], patch=0.011)
+    point = _bands(one_wheel["a_ref"], r["dt"]).level_dB
+    f, dL, L = _band_errors(r)
+    for fc, e, lev in zip(f, dL, L):
+        print(f"patch: {fc:7.1f} Hz  exact (spread) {lev:6.2f} dB  engine - exact {e:+.2f} dB")
+    tol = np.where(f > 2200, 1.2, np.where((f > 28) & (f < 45), 1.6, 0.5))
+    assert np.all(np.abs(dL) <= tol), list(zip(f[np.abs(dL) > tol], dL[np.abs(dL) > tol]))
+    ok = np.isfinite(point)
+    effect = (point[ok] - _bands(r["a_ref"], r["dt"]).level_dB[ok])
+    fc = _bands(r["a_ref"], r["dt"]).bands.centre_Hz[ok]
+    print("patch effect on the exact bands (dB):", dict(zip(np.round(fc), np.round(effect, 2))))
+    assert effect[fc > 1200].min() > 4.0
+    err = np.abs(r["obs"][:, 0] - r["u_ref"]).max() / np.abs(r["u_ref"]).max()
+    assert err < 5e-3
+
+
+def test_spread_kink_is_the_patch_average_of_the_kink():
+    # greens.spread_abs and its compiled twin _jit_rail.spread_abs: ∫ p(ξ)|y + ξ| dξ for the
+    # normalised semi-ellipse of half-width b, against a direct quadrature (midpoint rule on
+    # 200 000 cells; its error, from the kink and the square-root ends, below 1e-6 b), at
+    # points inside and outside the patch; 4b/(3π) at y = 0, |y| outside.
+    from curvedrail.greens import spread_abs
+
+    b = 0.3
+    xi = (np.arange(200_000) + 0.5) / 200_000 * 2 * b - b
+    p = np.sqrt(1 - (xi / b) ** 2)
+    p /= p.sum()
+    y = np.array([-0.5, -0.3, -0.29, -0.1, 0.0, 0.05, 0.2, 0.299, 0.3, 0.7])
+    direct = np.array([(p * np.abs(yy + xi)).sum() for yy in y])
+    assert np.abs(spread_abs(y, b) - direct).max() < 1e-6 * b
+    assert abs(spread_abs(np.array([0.0]), b)[0] - 4 * b / (3 * np.pi)) < 1e-15
+    assert np.array_equal(spread_abs(y, 0.0), np.abs(y))
+    try:
+        from curvedrail._jit_rail import spread_abs as compiled
+    except ImportError:
+        return
+    assert max(abs(compiled(yy, b) - x) for yy, x in zip(y, spread_abs(y, b))) < 1e-15

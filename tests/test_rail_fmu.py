@@ -845,17 +845,20 @@ def test_fused_step_sequence_equals_single_steps(params, tmp_path):
     assert len(fused_calls) == 60            # every block went through the fused kernel
 
 
-def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path):
+@pytest.mark.parametrize("patch", [0.0, 0.011])
+def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path, patch):
     # The engine's steps (exact part and exponential tail, the observer, the interface
     # models) run numba kernels (curvedrail._jit_rail) when numba is installed. Reference: the
     # numpy code they were written from (use_jit = False), fed the same forces for 300 steps
     # (0.15 s: the exact part wraps around many times). Only the order of the sums differs:
     # agreement within 1e-12 of the displacement (measured ~1e-16), v and a
-    # accordingly.
+    # accordingly. With and without a contact patch (the observer's spread kinks; the wheels
+    # cross supports, i.e. kinks, in these steps).
     pytest.importorskip("numba")
     from curvedrail import _jit
 
     assert _jit.kernels("_jit_rail") is not None, _jit.reason_unavailable
+    params = dict(params, **{"obs.contact_patch": patch})
     a = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     b = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     b.conv.use_jit = b.observer.use_jit = False

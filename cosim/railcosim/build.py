@@ -429,6 +429,7 @@ def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
     sim = case.get("simulation", {})
     p["speed"] = float(tr.get("speed_m_per_s", p["speed"]))
     p["obs.s"] = float(case.get("observation", {}).get("position_m", p["obs.s"]))
+    p["obs.contact_patch"] = case.get("observation", {}).get("contact_patch_m", p["obs.contact_patch"])
     p["solver.dt"] = float(sim.get("dt_s", p["solver.dt"]))
     p["solver.tol"] = float(sim.get("tol", p["solver.tol"]))
     e = float(tr.get("contact_offset_m", 0.0))     # eccentric contact, the same for every wheel

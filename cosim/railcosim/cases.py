@@ -144,7 +144,8 @@ CASE_KEYS: dict = {
                   Key("scale", NUMBER, core="roughness.scale", limits=(None, 100.0)), Key("length_m", NUMBER, core="roughness.length"),
                   Key("dx_m", NUMBER, core="roughness.dx"), Key("fra_class", INTEGER, core="roughness.fra_class"),
                   Key("file", STRING, core="roughness.file")),
-    "observation": (Key("position_m", NUMBER, core="obs.s_m"),),
+    "observation": (Key("position_m", NUMBER, core="obs.s_m"),
+                    Key("contact_patch_m", NUMBER, core="obs.contact_patch_m")),
     "simulation": (Key("dt_s", NUMBER), Key("substeps", INTEGER, core="simulation.substeps"),
                    Key("duration_s", NUMBER), Key("algorithm", STRING, _algorithms), Key("tol", NUMBER),
                    Key("interface", BOOL), Key("record_every", INTEGER)),
@@ -610,6 +611,7 @@ def check_fmu_inputs(case: dict) -> None:
         track_model.wheel_positions_from(p, len(s0))
         track_model.wheel_offsets_from(p, len(s0))
         v.finite("obs.s_m", p["obs.s"])
+        v.in_range("obs.contact_patch_m", p["obs.contact_patch"], 0.0, p["track.spacing"] / 16.0)
         veh, n_cars = build.vehicle_parameters_from_case(case)
         file = veh.get("roughness.file", "")
         params = train_model.validate(veh)

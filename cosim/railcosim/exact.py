@@ -6,7 +6,8 @@ frequency domain; no vehicle dynamics, no lattice, no kernels), so that the diff
 vehicle's dynamics add. The displacement at the observation point is computed at 1/(2 f_ref) with
 f_ref = 1/dt up to 10 kHz (2 samples per record step), taken at the record's times and passed
 through the second difference that defines the rail FMU's obs.a,
-(u_n - 2 u_{n-1} + u_{n-2}) / dt^2: the like-for-like comparison of tests/test_fidelity.py.
+(u_n - 2 u_{n-1} + u_{n-2}) / dt^2: the like-for-like comparison of tests/test_fidelity.py. With ``[observation] contact_patch_m``
+the loads are spread over the patch as the rail FMU's observer sees them (moving.spread_over_patch).
 Results are cached by content beside the Green's function tables (CURVEDRAIL_CACHE).
 """
 from __future__ import annotations
@@ -48,7 +49,7 @@ def _displacement(case: dict, dt: float):
     displacement (m, positive down) at the observation point for the case's train with its static
     wheel loads, cached."""
     from curvedrail.greens import cache_dir
-    from curvedrail.moving import _decay_length, moving_load_response
+    from curvedrail.moving import _decay_length, moving_load_response, spread_over_patch
 
     f_ref, q = reference_bandwidth(dt)
     track = cases.track_from(case)
@@ -56,15 +57,16 @@ def _displacement(case: dict, dt: float):
     x_r = float(case.get("observation", {}).get("position_m", 0.0))
     s_front = cases.front_position(case)
     offs, P = _loads(case)
+    patch = float(case.get("observation", {}).get("contact_patch_m", 0.0))
     L_dec = _decay_length(track, 0.5, 1e-6, "w")
     nf = int(math.ceil(1.5 * (2.0 * L_dec + offs.max()) / V * f_ref))   # moving_load_response's window
     T = nf / f_ref                                                       # T f_ref = nf: samples 1/(2 f_ref) apart
     dt_ref = T / (2 * nf)
     t_mid = (x_r + 0.5 * (offs.max() + offs.min()) - s_front) / V     # the train's middle passes x_r
     m = int(round((t_mid - 0.5 * T) / dt_ref))                         # the grid starts at a record time
-    s0 = s_front + V * m * dt_ref
+    s0 = s_front + V * m * dt_ref                                      # the front wheel at t = 0 of the grid
     key = {"version": CACHE_VERSION, "track": repr(track), "V": V, "x_r": x_r, "offsets": offs.tolist(),
-           "loads": P.tolist(), "nf": nf, "f_ref": f_ref, "s0": s0}
+           "loads": P.tolist(), "nf": nf, "f_ref": f_ref, "s0": s0, "patch": patch}
     name = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
     path = cache_dir() / "exact" / f"{name}.npz"
     if path.is_file():
@@ -72,7 +74,8 @@ def _displacement(case: dict, dt: float):
             return np.load(path)["u"], dt_ref, m * dt_ref
         except (OSError, ValueError, KeyError):
             pass                                                       # damaged: computed again
-    res = moving_load_response(track, V, x_r, list(zip(offs, P)), f_max=f_ref * (1 - 1e-12), duration=T, s0=s0)
+    loads = spread_over_patch(list(zip(offs, P)), patch)               # the first load: the patch's front edge
+    res = moving_load_response(track, V, x_r, loads, f_max=f_ref * (1 - 1e-12), duration=T, s0=s0 + 0.5 * patch)
     u = res.response
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,8 @@ arithmetic is the same, only the order of the sums differs
 receiver's rows are summed into a local array in one contiguous loop and added to the ring
 buffer once: 1.6 times faster than adding them element by element into the buffer.
 """
+import math
+
 import numpy as np
 from numba import njit
 
@@ -53,12 +55,27 @@ def exp_tail_step(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, t
 
 
 @njit(cache=True, nogil=True)
-def observer_step(x0, order, F, c, lo, hi, K, buf, h, xk, Jk):
+def spread_abs(y, b):
+    """∫ p(ξ) |y + ξ| dξ for the normalised semi-ellipse p(ξ) = (2/(π b)) √(1 − ξ²/b²), |ξ| < b
+    (a contact patch's pressure; b in the unit of y): |y| for |y| >= b or b = 0, else
+    y − (4/π)(y A + b B) with s = y/b, A = (π/2 − s√(1 − s²) − asin s)/2, B = −(1 − s²)^(3/2)/3
+    (4 b/(3π) at y = 0). greens.kink_weights' spread kink."""
+    ay = abs(y)
+    if ay >= b:
+        return ay
+    s = y / b
+    q = math.sqrt(1.0 - s * s)
+    return y - (4.0 / math.pi) * (y * 0.5 * (0.5 * math.pi - s * q - math.asin(s)) - b * q * q * q / 3.0)
+
+
+@njit(cache=True, nogil=True)
+def observer_step(x0, order, F, c, lo, hi, K, buf, h, xk, Jk, bk):
     """One step of Observer: the wheels lo..hi−1 (sorted by table coordinate x0, at x0 − c this
     step) add their Catmull–Rom blend of the kernel rows K, plus the part of every kink (table
     coordinates xk, sorted; slope jumps Jk) that the blend misses (greens.kink_weights), to the
-    future displacement ``buf`` (columns h .. h + mem − 1). Returns the displacement at the end
-    of the step (column h)."""
+    future displacement ``buf`` (columns h .. h + mem − 1); bk: the contact patch's half-length
+    in table units (0: a point load; at most 1), over which each kink is spread (spread_abs).
+    Returns the displacement at the end of the step (column h)."""
     mem = K.shape[1]
     acc = np.zeros(mem)                 # the wheels' sum, added to buf once (a local array: vectorised)
     for j in range(lo, hi):
@@ -76,7 +93,7 @@ def observer_step(x0, order, F, c, lo, hi, K, buf, h, xk, Jk):
         k1 = np.searchsorted(xk, i + 2.0, side="left")
         for k in range(np.searchsorted(xk, i - 1.0, side="right"), k1):
             a = xk[k]                    # (F/2)(|x − a| − CR[|· − a|](x)), in table units (× dr in Jk)
-            e = f * (abs(x - a) - (0.5 * ((2.0 - t) * t - 1.0) * t * abs(i - 1.0 - a)
+            e = f * (spread_abs(x - a, bk) - (0.5 * ((2.0 - t) * t - 1.0) * t * abs(i - 1.0 - a)
                                    + 0.5 * ((3.0 * t - 5.0) * t * t + 2.0) * abs(i - a)
                                    + 0.5 * ((4.0 - 3.0 * t) * t + 1.0) * t * abs(i + 1.0 - a)
                                    + 0.5 * (t - 1.0) * t * t * abs(i + 2.0 - a)))
@@ -241,12 +258,12 @@ def interface_after_from(F_w, free, slot_src, rows, k, Kfine, self_slot, u_end, 
 
 @njit(cache=True, nogil=True)
 def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_out, z, tail,
-                  x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, u_seq, obs_u, heads, xk, Jk):
+                  x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, u_seq, obs_u, heads, xk, Jk, bk):
     """TrackUnderTrain.step_sequence with K = F_w.shape[1] steps of the convolution
     (exp_tail_step) and the observer (observer_step) in one call: wheel i's force F_w[i, j] over
     step j; the convolution's steps k .. k + K − 1 (rows_all: table rows by step mod M; Y_out by
     step mod mem), the observer's steps obs_k .. (the wheels lo .. hi − 1 of its sorted table
-    coordinates x0 − c inside [2, xmax]: bisection as Observer.step; kinks xk, Jk). Writes u after each step
+    coordinates x0 − c inside [2, xmax]: bisection as Observer.step; kinks xk, Jk, patch bk). Writes u after each step
     into u_seq (K, n) and the observer's displacement after each into obs_u (K); returns the
     heads of the exact part and of the observer's buffer in heads (2)."""
     n, K = F_w.shape
@@ -263,7 +280,7 @@ def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_
         c = dxdk * (obs_k + j + 0.5)
         lo = np.searchsorted(x0, 2.0 + c, side="left")
         hi = np.searchsorted(x0, xmax + c, side="right")
-        obs_u[j] = observer_step(x0, order, F, c, lo, hi, Kobs, obs_buf, obs_h, xk, Jk) if hi > lo else obs_buf[obs_h]
+        obs_u[j] = observer_step(x0, order, F, c, lo, hi, Kobs, obs_buf, obs_h, xk, Jk, bk) if hi > lo else obs_buf[obs_h]
         obs_h += 1
         if obs_h == omem:               # shift the future back to column 0
             for m in range(omem):
@@ -304,6 +321,6 @@ def warm_up():
                   np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
                   np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True,
                   np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), 0.5, 0, 7.0, np.zeros((10, 4)), np.zeros(8),
-                  0, np.zeros((2, n)), np.zeros(2), np.zeros(2, dtype=np.int64), np.array([5.5]), np.zeros((1, 4)))
+                  0, np.zeros((2, n)), np.zeros(2), np.zeros(2, dtype=np.int64), np.array([5.5]), np.zeros((1, 4)), 0.0)
     observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
-                  np.zeros((10, 4)), np.zeros(8), 0, np.array([5.5]), np.zeros((1, 4)))
+                  np.zeros((10, 4)), np.zeros(8), 0, np.array([5.5]), np.zeros((1, 4)), 0.0)

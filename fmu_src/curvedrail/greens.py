@@ -870,8 +870,9 @@ class ObservationTable:
         """The kinks' table coordinates (r − r_min)/δr."""
         return (self.kink_r - self.r_min) / self.dr
 
-    def rows(self, r: np.ndarray) -> np.ndarray:
-        """Kernels (len(r), memory) at relative positions r; 0 outside the table.
+    def rows(self, r: np.ndarray, patch_m: float = 0.0) -> np.ndarray:
+        """Kernels (len(r), memory) at relative positions r; 0 outside the table; with a contact
+        patch of length patch_m (at most 2 δr) the kinks spread over it (:func:`kink_weights`).
 
         Catmull–Rom cubic in r (a piecewise-linear interpolant would put a kink in the response
         each time a wheel crosses a table point, a spurious tone at V/δr), plus the kinks: for a
@@ -885,7 +886,7 @@ class ObservationTable:
         x = (np.asarray(r, dtype=float) - self.r_min) / self.dr
         inside = np.abs(w).sum(axis=1) > 0
         for k, xk in enumerate(self.kink_x):
-            out += (kink_weights(x, xk, self.dr) * inside)[:, None] * self.kink_J[k]
+            out += (kink_weights(x, xk, self.dr, 0.5 * patch_m / self.dr) * inside)[:, None] * self.kink_J[k]
         return out
 
     def stencil(self, r: np.ndarray):
@@ -901,17 +902,31 @@ class ObservationTable:
         return i1[:, None] + np.arange(-1, 3), w * (0.5 * inside)[:, None]
 
 
-def kink_weights(x, xk: float, dr: float) -> np.ndarray:
+def spread_abs(y, b: float) -> np.ndarray:
+    """∫ p(ξ) |y + ξ| dξ for the normalised semi-ellipse p of half-width b (|y| where |y| >= b or
+    b = 0): the kink |y| under a load spread over a contact patch (_jit_rail.spread_abs)."""
+    y = np.asarray(y, dtype=float)
+    if b <= 0.0:
+        return np.abs(y)
+    s = np.clip(y / b, -1.0, 1.0)
+    q = np.sqrt(1.0 - s * s)
+    inner = y - (4.0 / np.pi) * (y * 0.5 * (0.5 * np.pi - s * q - np.arcsin(s)) - b * q**3 / 3.0)
+    return np.where(np.abs(y) < b, inner, np.abs(y))
+
+
+def kink_weights(x, xk: float, dr: float, b: float = 0.0) -> np.ndarray:
     """(1/2)(|r − r_k| − CR[|· − r_k|](r)) (m) at table coordinates x for a kink at table
     coordinate xk: times the slope jump, the part of the kink that the Catmull–Rom interpolant
-    of the table misses. Zero unless xk lies inside the stencil (⌊x⌋ − 1, ⌊x⌋ + 2)."""
+    of the table misses. Zero unless xk lies inside the stencil (⌊x⌋ − 1, ⌊x⌋ + 2). With a
+    contact patch of half-length b (table units, at most 1) |r − r_k| is spread over it
+    (:func:`spread_abs`): the kernel averaged over the patch's pressure, its kinks exactly."""
     x = np.asarray(x, dtype=float)
     i = np.floor(x)
     t = x - i
     t2, t3 = t * t, t * t * t
     w = 0.5 * np.stack([-t3 + 2 * t2 - t, 3 * t3 - 5 * t2 + 2, -3 * t3 + 4 * t2 + t, t3 - t2], axis=-1)
     nodes = np.abs(i[..., None] + np.arange(-1, 3) - xk)
-    return 0.5 * dr * (np.abs(x - xk) - (w * nodes).sum(axis=-1))
+    return 0.5 * dr * (spread_abs(x - xk, b) - (w * nodes).sum(axis=-1))
 
 
 def _kink_positions(d: float, x_obs: float, L: float) -> np.ndarray:
@@ -1014,8 +1029,13 @@ class Observer:
     #: step through the compiled kernel (curvedrail._jit_rail) when numba is there
     use_jit = True
 
-    def __init__(self, table: ObservationTable, speed: float, wheel_positions):
+    def __init__(self, table: ObservationTable, speed: float, wheel_positions, patch_m: float = 0.0):
+        if not 0.0 <= patch_m <= 2.0 * table.dr:
+            raise ValueError(f"patch_m = {patch_m!r} is invalid: must be in [0, {2.0 * table.dr:.6g}] "
+                             f"(twice the observation table's spacing)")
         self.table = table
+        self.patch_m = patch_m
+        self._bk = 0.5 * patch_m / table.dr                           # the patch's half-length, table units
         self.speed = speed
         self.s0 = np.asarray(wheel_positions, dtype=float)
         self.mem = table.K.shape[-1]
@@ -1055,7 +1075,7 @@ class Observer:
         h, n = self.head, self.mem
         if self.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
             u = jit.observer_step(self._x0_arr, self._order, np.asarray(F, dtype=float), c, lo, hi, self._K,
-                                  self.buffer, h, self._xk, self._Jk) if hi > lo else self.buffer[h]
+                                  self.buffer, h, self._xk, self._Jk, self._bk) if hi > lo else self.buffer[h]
         else:
             u = self._blend_numpy(F, c, lo, hi)
         self.hist = (float(u), self.hist[0], self.hist[1])
@@ -1080,7 +1100,7 @@ class Observer:
                 w += (f * ((2.0 - t) * t - 1.0) * t, f * ((3.0 * t - 5.0) * t * t + 2.0),
                       f * ((4.0 - 3.0 * t) * t + 1.0) * t, f * (t - 1.0) * t * t)
                 for k in range(np.searchsorted(self._xk, i - 1, "right"), np.searchsorted(self._xk, i + 2, "left")):
-                    self.buffer[h:h + n] += (Fj * float(kink_weights(xj, self._xk[k], tab.dr))) * tab.kink_J[k]
+                    self.buffer[h:h + n] += (Fj * float(kink_weights(xj, self._xk[k], tab.dr, self._bk))) * tab.kink_J[k]
             self.buffer[h:h + n] += np.dot(w, tab.K[idx])
         return self.buffer[h]
 

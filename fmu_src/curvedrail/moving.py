@@ -90,6 +90,20 @@ def _decay_length(track: Track, f_low: float, tol: float = 1e-6, response: str =
     return float((n[below[0]] if below.size else n[-1]) * d)
 
 
+def spread_over_patch(loads, patch_m: float, nodes: int = 48) -> list:
+    """(offset, amplitude) loads, each spread over a contact patch of length patch_m (m) with the
+    semi-elliptic pressure p(ξ) ∝ √(1 − (ξ/b)²), b = patch_m/2: ``nodes`` point loads at the
+    nodes ξ_j = b cos(jπ/(nodes + 1)) of the Gauss–Chebyshev rule of the second kind (weights ∝
+    sin²(jπ/(nodes + 1)); exact for polynomials in ξ up to degree 2 nodes − 1). Offsets grow by
+    b: the first load is the first patch's front edge. The loads as they are for patch_m = 0."""
+    if patch_m == 0.0:
+        return list(loads)
+    b, j = 0.5 * patch_m, np.arange(1, nodes + 1)
+    xi, w = b * np.cos(j * np.pi / (nodes + 1)), np.sin(j * np.pi / (nodes + 1)) ** 2
+    w /= w.sum()
+    return [(o + b - x, a * wj) for o, a in loads for x, wj in zip(xi, w)]
+
+
 def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0.0, 1.0),),
                          Omega: float = 0.0, f_max: float | None = None, duration: float | None = None,
                          response: str = "w", tol: float = 1e-6, s0: float | None = None) -> MovingLoadResult:

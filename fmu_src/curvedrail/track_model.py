@@ -60,6 +60,8 @@ RAIL_PARAMETERS = (
     ParamSpec("ballast.k", "N/m", "Ballast/subgrade stiffness per rail seat (double layer)"),
     ParamSpec("ballast.c", "N.s/m", "Ballast/subgrade damping per rail seat (double layer)"),
     ParamSpec("obs.s", "m", "Arc-length position of the observation point (accelerometer)"),
+    ParamSpec("obs.contact_patch", "m", "Contact patch length along the rail over which the observation point sees "
+              "each wheel's load spread (0: a point load; at most d/16)"),
     ParamSpec("solver.dt", "s", "Target internal time step; the step used is d/(M V) with M integer"),
     ParamSpec("solver.tol", "1", "Truncation and pruning tolerance of the Green's functions"),
     ParamSpec("solver.memory", "s", "Longest memory of the Green's functions"),
@@ -78,7 +80,7 @@ def metro_defaults(n_wheels: int, wheel_positions=None) -> dict:
         "rail.loss_factor": 0.02, "rail.loss_frequency": 1000.0,
         "support.type": 0, "pad.model": 0, "pad.k": 4.2e6, "pad.c": 0.05e6, "pad.eta_max": 0.3, "pad.f_peak": 100.0,
         "pad.width": 0.15, "sleeper.mass": 150.0, "ballast.k": 60e6, "ballast.c": 50e3,
-        "obs.s": 0.3125, "solver.dt": 1e-4, "solver.tol": 1e-3, "solver.memory": 0.3, "solver.n_xi": 16, "solver.f_max": 0.0,
+        "obs.s": 0.3125, "obs.contact_patch": 0.0, "solver.dt": 1e-4, "solver.tol": 1e-3, "solver.memory": 0.3, "solver.n_xi": 16, "solver.f_max": 0.0,
     }
     if wheel_positions is None:
         wheel_positions = -2.2 * np.arange(n_wheels)
@@ -208,7 +210,8 @@ class TrackUnderTrain:
         self.conv = greens.ExpTailConvolution(self.table)
         self.roll_conv = greens.ExpTailConvolution(self.roll_table) if roll else None
         self.phi = np.zeros(self.n)
-        self.observer = greens.Observer(self.obs_table, self.speed, self.s0)
+        patch = v.in_range("obs.contact_patch_m", p.get("obs.contact_patch", 0.0), 0.0, 2.0 * self.obs_table.dr)
+        self.observer = greens.Observer(self.obs_table, self.speed, self.s0, patch)
         self.u = np.zeros(self.n)
         self.v = np.zeros(self.n)
         self.time = 0.0
@@ -363,7 +366,8 @@ class TrackUnderTrain:
         u_prev = c.u
         jit.step_sequence(F_w, c._slot_src, c._rows, c.k, c._hot, c.fine, len(c._hot) - 1,
                           c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, o._x0_arr, o._order, o._dxdk, o.k,
-                          float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads, o._xk, o._Jk)
+                          float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads, o._xk, o._Jk,
+                          o._bk)
         c.head, c.k = int(heads[0]), c.k + K
         o.head, o.k = int(heads[1]), o.k + K
         c.u = self.u = u_seq[-1].copy()
