@@ -157,7 +157,7 @@ def _plot_child(conn, args) -> None:
 class PlotJob:
     """:func:`plot_simulation` beside the caller's own work: in a forked child process on Linux (the
     child gets the result columns without a copy and leaves without the interpreter's teardown),
-    at :meth:`finish` in this process elsewhere. A failure in the child cannot touch the caller's
+    at :meth:`finish` in this process elsewhere and in daemonic processes (Dask's workers). A failure in the child cannot touch the caller's
     results; :meth:`finish` returns it as text."""
 
     def __init__(self, out_dir: Path, cols: dict, summary: dict, bands, case: dict, reference=None):
@@ -165,16 +165,17 @@ class PlotJob:
         self._t0 = time.perf_counter()
         self._proc = None
         self.wall_s = 0.0           #: from the start to the last plot (s)
-        if sys.platform.startswith("linux"):
-            import multiprocessing
+        import multiprocessing
 
+        # a daemonic process (a Dask worker's, a sweep point's) may not start children
+        if sys.platform.startswith("linux") and not multiprocessing.current_process().daemon:
             ctx = multiprocessing.get_context("fork")
             try:
                 self._conn, child = ctx.Pipe(duplex=False)
                 self._proc = ctx.Process(target=_plot_child, args=(child, self._args), daemon=True, name="plots")
                 self._proc.start()
                 child.close()
-            except OSError:         # no process to be had: plot in this one at finish()
+            except (OSError, AssertionError):   # no process to be had: plot in this one at finish()
                 self._proc = None
 
     def finish(self) -> str | None:
