@@ -115,21 +115,22 @@ def test_observation_displacement_within_half_a_percent_of_its_peak(which, reque
 
 @pytest.mark.parametrize("which", ["one_wheel", "one_car"])
 def test_observation_acceleration_bands_against_the_exact_solution(which, request):
-    # Issue 16 asks for every 1/3-octave band 1 Hz - 2.5 kHz within 0.5 dB. Measured (one wheel):
-    # <= 0.03 dB up to 25 Hz, <= 0.22 dB from 50 Hz to 1.6 kHz, 0.45 dB at 2 kHz, 0.93 dB at
-    # 2.5 kHz, and 1.34 dB in the 40 Hz band (before this work: -2 to -27 dB from 40 Hz up).
-    # Tolerances: 0.5 dB in every band except 2.5 kHz (1.2 dB) and 32-40 Hz (1.6 dB), where
-    # the issue's 0.5 dB is not met; see test_..._to_half_a_dB_everywhere (xfail) and
-    # docs/kinks.md for what is known of the two.
+    # Issue 16 asks for every 1/3-octave band 1 Hz - 2.5 kHz within 0.5 dB. Measured: see the
+    # table in docs/verification.md (before this work: -2 to -27 dB from 40 Hz up; before the
+    # blend into the shear waves, +1.34 dB at 40 Hz). Tolerances: 0.5 dB in every band up to
+    # 1.6 kHz; 1.0 dB at 2 and 2.5 kHz, where the issue's 0.5 dB is not met (see
+    # test_..._to_half_a_dB_everywhere, xfail, and docs/kinks.md) and where the reference itself
+    # is uncertain by up to 0.24 and 0.34 dB: it leaves out the content above 10 kHz, whose
+    # images reach f with (f/(f + 10 kHz))² of the amplitude, coherent for a single crossing.
     f, dL, L = _band_errors(request.getfixturevalue(which))
     for fc, e, lev in zip(f, dL, L):
         print(f"{which}: {fc:7.1f} Hz  exact {lev:6.2f} dB  engine - exact {e:+.2f} dB")
-    tol = np.where(f > 2200, 1.2, np.where((f > 28) & (f < 45), 1.6, 0.5))
+    tol = np.where(f > 1800, 1.0, 0.5)
     assert np.all(np.abs(dL) <= tol), list(zip(f[np.abs(dL) > tol], dL[np.abs(dL) > tol]))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16 not closed: the 40 Hz band (+1.3 dB, one wheel) and "
-                                       "the 2.5 kHz band (+0.9 dB) exceed 0.5 dB; see docs/kinks.md")
+@pytest.mark.xfail(strict=True, reason="issue 16 not closed: the 2 and 2.5 kHz bands (+0.48, +0.85 dB one wheel; +0.52, +0.90 one car) "
+                                       "exceed 0.5 dB; see docs/kinks.md")
 def test_observation_acceleration_bands_to_half_a_dB_everywhere(one_wheel):
     f, dL, _ = _band_errors(one_wheel)
     assert np.all(np.abs(dL) <= 0.5)
@@ -216,8 +217,7 @@ def test_contact_patch_spreads_the_kinks_as_the_exact_solution_for_a_spread_load
     f, dL, L = _band_errors(r)
     for fc, e, lev in zip(f, dL, L):
         print(f"patch: {fc:7.1f} Hz  exact (spread) {lev:6.2f} dB  engine - exact {e:+.2f} dB")
-    tol = np.where(f > 2200, 1.2, np.where((f > 28) & (f < 45), 1.6, 0.5))
-    assert np.all(np.abs(dL) <= tol), list(zip(f[np.abs(dL) > tol], dL[np.abs(dL) > tol]))
+    assert np.all(np.abs(dL) <= 0.5), list(zip(f[np.abs(dL) > 0.5], dL[np.abs(dL) > 0.5]))
     ok = np.isfinite(point)
     effect = (point[ok] - _bands(r["a_ref"], r["dt"]).level_dB[ok])
     fc = _bands(r["a_ref"], r["dt"]).bands.centre_Hz[ok]

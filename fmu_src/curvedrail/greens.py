@@ -45,6 +45,7 @@ from .params import Track
 from .periodic import PeriodicTrack
 
 CACHE_VERSION = 6      # 4-6: kernels with the shear-wave tail and refined at the support, observation kernels with their kinks (issue 16)
+OBSERVATION_VERSION = 3   # the observation tables': 3, the receptance blended into the shear waves above f_top
 
 
 def cache_dir() -> Path:
@@ -328,6 +329,85 @@ def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int 
         out[:, 1] = out[:, 1:].sum(axis=1)
         out[:, 2:] = 0.0
     return out
+
+
+#: The blend band (multiples of the quadrature's upper frequency f_top, the Nyquist frequency by
+#: default) over which the rail's receptance goes over into the shear waves' form
+#: (_blend_into_shear_waves): 9-12 kHz at the metro case's 1e-4 s, where the periodic-track
+#: solution still holds (it loses accuracy above about 12 kHz).
+BLEND_FROM, BLEND_TO = 1.8, 2.4
+
+
+def _blend_into_shear_waves(rail, H: np.ndarray, w: np.ndarray, r: np.ndarray, w_a: float, w_b: float):
+    """The receptance H (nf, nr) at ω = w (rad/s) and distances r (m) from the source, blended over
+    [w_a, w_b] into the free rail's shear waves, which :func:`_lumped_shear_waves` continues above
+    w_b: σ H + (1 − σ) H_s, σ a raised cosine from 1 at w_a to 0 at w_b, H_s = :func:`_shear_waves`
+    (H itself below the blend). Why: a quadrature of H that stops where a tail of another form
+    starts leaves the jump between the two in the kernels as a ripple in r of wavelength c/f at
+    that frequency, which a wheel passing the observation point reads at V f/c. With the former
+    closed-form tail (_shear_wave_tail, its damping approximate) at 5 kHz that was 35 Hz at
+    50 km/h, +1.3 dB in the 40 Hz band (docs/kinks.md)."""
+    if w.max() <= w_a:
+        return H
+    sig = np.where(w <= w_a, 1.0, 0.5 * (1.0 + np.cos(np.pi * np.clip((w - w_a) / (w_b - w_a), 0.0, 1.0))))[:, None]
+    return sig * H + (1.0 - sig) * _shear_waves(rail, w, r)
+
+
+#: Upper limit (Hz) and points of the log-spaced quadrature of _lumped_shear_waves.
+SHEAR_F_MAX_HZ = 2e7
+SHEAR_POINTS = 40_000
+#: Lags of the shear waves' part kept apart (the rest summed into the last), and the upper limit
+#: (Hz) and spacing (Hz) of their uniform quadrature; above it lag 0 and the rest in lag 1. In 12
+#: lags of 1e-4 s the front travels c 12 δt = 2.4 m, by which the waves above 12 kHz have decayed
+#: to 2e-5 (e^{−ω²τ r/(2c)}): what is summed into the last lag is nearly nothing.
+SHEAR_LAGS = 12
+SHEAR_LAG_F_HZ = 2e5
+SHEAR_LAG_DF_HZ = 50.0
+
+
+def _lumped_shear_waves(rail, r: np.ndarray, dt: float, w_b: float, chunk: int = 2000) -> np.ndarray:
+    """The shear waves' part of the kernels above w_b (rad/s), (len(r), SHEAR_LAGS + 1): lags
+    m < SHEAR_LAGS, (1/π) Re ∫ H_s Z e^{iωmδt} dω, and the later lags' sum in the last column,
+    (1/π) Re ∫ H_s (−1/(iω) − Σ_{m<SHEAR_LAGS} Z e^{iωmδt}) dω (the sum of Z e^{iωmδt} over the
+    later lags, its e^{iωMδt} part left out: the step response's change after the memory, zero
+    for the shear waves' fronts that have passed), Z = (e^{iωδt} − 1)/(iω), H_s =
+    :func:`_shear_waves`. Up to SHEAR_LAG_F_HZ on a uniform grid, above it by the trapezoid rule
+    in ln ω up to SHEAR_F_MAX_HZ with lag 0 apart and the rest summed (the rail's damping makes
+    the waves at |r| > c/(ω √(ωτ)) vanish, so the grid need not resolve them). The static shear
+    kink's share above the limit is left out: 1e-3 of 1/(k_s G A) for the metro rail."""
+    nl = SHEAR_LAGS
+    out = np.zeros((len(r), nl + 1))
+    w1 = max(w_b, 2.0 * np.pi * SHEAR_LAG_F_HZ) if nl > 1 else w_b
+    if w1 > w_b:
+        dw = 2.0 * np.pi * SHEAR_LAG_DF_HZ
+        w = w_b + (np.arange(int(math.ceil((w1 - w_b) / dw))) + 0.5) * dw
+        w1 = w_b + len(w) * dw
+        for k in range(0, len(w), chunk):
+            ww = w[k:k + chunk]
+            Z = (np.exp(1j * ww * dt) - 1.0) / (1j * ww) * dw / np.pi
+            Hs = _shear_waves(rail, ww, r)
+            E = Z[:, None] * np.exp(1j * np.outer(ww, np.arange(nl) * dt))          # (nf, nl)
+            out[:, :nl] += np.real(Hs.T @ E)
+            out[:, nl] += np.real(Hs.T @ (-dw / np.pi / (1j * ww) - E.sum(axis=1)))
+    w = np.geomspace(w1, 2.0 * np.pi * SHEAR_F_MAX_HZ, SHEAR_POINTS)
+    wt = np.full(len(w), math.log(w[1] / w[0])) * w / np.pi           # trapezoid in ln ω, dω = ω d ln ω
+    wt[[0, -1]] *= 0.5
+    for k in range(0, len(w), chunk):
+        ww, g = w[k:k + chunk], wt[k:k + chunk]
+        Z = (np.exp(1j * ww * dt) - 1.0) / (1j * ww)
+        Hs = _shear_waves(rail, ww, r)                              # (nf, nr)
+        out[:, 0] += np.real(Hs.T @ (Z * g))
+        out[:, 1] += np.real(Hs.T @ ((-1.0 / (1j * ww) - Z) * g))   # damped within a step's travel: lag 1
+    return out
+
+
+def _shear_waves(rail, w: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """H_s = e^{−iω|r|/c*}/(iωZ*) (nf, nr): a free rail's shear waves at ω = w (rad/s), distances
+    r (m) from the source; c* = c √(1 + iωτ), Z* = Z √(1 + iωτ), c = √(k_s G/ρ), Z = 2√(ρA k_s G A)."""
+    c = math.sqrt(rail.shear_coef * rail.G / rail.rho)
+    Z = 2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A)
+    sq = np.sqrt(1.0 + 1j * w * rail.damping_time)[:, None]
+    return np.exp(-1j * w[:, None] * np.abs(np.asarray(r, dtype=float))[None, :] / (c * sq)) / (1j * w[:, None] * Z * sq)
 
 
 def shear_tail_applies(track: Track, f_top: float, dt: float | None = None) -> bool:
@@ -951,9 +1031,13 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     from the same integral at r_k, r_k ± ε, r_k ± 2ε (ε = 1e-5 m): D(ε) = (h(r_k + ε) − 2 h(r_k)
     + h(r_k − ε))/ε = J + ε h″ + O(ε³), so J = 2 D(ε) − D(2ε) + O(ε³).
 
-    ``shear_kink``: the kernels' part above the Nyquist frequency added from the rail's
-    high-frequency receptance (:func:`_shear_wave_tail`); without it the shear kink at r = 0 is
-    half its size (the static slope jump 1/(2 k_s G A) instead of 1/(k_s G A)).
+    ``shear_kink``: the kernels' part above the quadrature's upper frequency f_top (the Nyquist
+    frequency, or ``f_max``) too: the quadrature goes on to BLEND_TO f_top, the receptance blended
+    over [BLEND_FROM, BLEND_TO] f_top into the free rail's shear waves
+    (:func:`_blend_into_shear_waves`), and the shear waves above (:func:`_lumped_shear_waves`,
+    lag 0 and the later lags' sum). Without it the shear kink at r = 0 is half its size (the static
+    slope jump 1/(2 k_s G A) instead of 1/(k_s G A)); with it the slope jump is within 1e-3 of
+    1/(k_s G A), and no ripple of wavelength c/f_top is left in r (docs/kinks.md).
 
     ``speed`` (m/s, optional): the wheels' speed. The kernels' source position is the load's
     position at the middle of the step. The lag-0 kernel (the end of the step in which the force
@@ -982,24 +1066,36 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     n_mem = int(math.ceil(memory_s / dt))
     df = 1.0 / (3.0 * n_mem * dt)
     nw = int(math.ceil((0.5 / dt if f_max is None else v.positive("f_max_Hz", f_max)) / df))
+    f_top = nw * df
+    shear_kink = shear_kink and shear_tail_applies(track, f_top, dt)
+    if shear_kink:                   # the quadrature goes on over the blend band above f_top
+        nw = int(math.ceil(f_top * BLEND_TO / df))
     f = (np.arange(nw) + 0.5) * df
     m = np.arange(n_mem)
     K = np.zeros((len(r_all), n_mem))
     K0 = np.zeros(len(r_all))                                   # lag 0 with the load at the step's end
+    w_q = 2.0 * np.pi * f_top * BLEND_FROM                      # where the blend starts
+    w_b = 2.0 * np.pi * nw * df                                 # where it ends
     for start in range(0, nw, chunk):
         pt = PeriodicTrack(track, f[start:start + chunk])
         w = pt.omega
         H = pt.receptance(x_obs - r_all, x_obs)                 # (nf, nr)
         Z = (np.exp(1j * w * dt) - 1.0) / (1j * w) * (2.0 * np.pi * df) / np.pi
+        H0 = pt.receptance(x_obs - r_all + shift, x_obs) if shift else None
+        if shear_kink:
+            H = _blend_into_shear_waves(track.rail, H, w, r_all, w_q, w_b)
+            if shift:
+                H0 = _blend_into_shear_waves(track.rail, H0, w, r_all - shift, w_q, w_b)
         K += np.real(H.T @ (np.exp(1j * np.outer(w, m * dt)) * Z[:, None]))
         if shift:
-            K0 += np.real(pt.receptance(x_obs - r_all + shift, x_obs).T @ Z)
-    w_top = 2.0 * np.pi * nw * df
-    shear_kink = shear_kink and shear_tail_applies(track, nw * df, dt)
-    if shear_kink:
-        K += _shear_wave_tail(track.rail, r_all, dt, n_mem, w_top)
+            K0 += np.real(H0.T @ Z)
+    if shear_kink:            # the shear waves alone above w_b (_lumped_shear_waves)
+        sw = _lumped_shear_waves(track.rail, r_all, dt, w_b)
+        K[:, :sw.shape[1]] += sw
+        if shift:
+            K0 += _lumped_shear_waves(track.rail, r_all - shift, dt, w_b)[:, 0]
     if shift:
-        K[:, 0] = K0 + (_shear_wave_tail(track.rail, r_all - shift, dt, 1, w_top)[:, 0] if shear_kink else 0.0)
+        K[:, 0] = K0
     # Taper over the outer metre of the influence range, so that a wheel entering or leaving it
     # switches on smoothly (an abrupt switch starts a transient near the pinned–pinned frequency).
     taper_len = min(1.0, 0.25 * L)
@@ -1126,8 +1222,8 @@ class Observer:
 def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None) -> str:
     """Cache key of an observation table: it depends on x_obs only through its place in the bay."""
     x_loc = round(float(x_obs) % track.spacing, 12)
-    spec = {"v": CACHE_VERSION, "track": repr(track), "x_loc": x_loc, "dt": float(dt), "tol": float(tol),
-            "memory_s": float(memory_s)}
+    spec = {"v": CACHE_VERSION, "obs_v": OBSERVATION_VERSION, "track": repr(track), "x_loc": x_loc, "dt": float(dt),
+            "tol": float(tol), "memory_s": float(memory_s)}
     if speed is not None:
         spec["speed"] = float(speed)
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
