@@ -12,10 +12,11 @@ defines obs.a (u_n - 2 u_{n-1} + u_{n-2})/dt^2: the comparison is of the displac
 which is what the engine computes; obs.a of both is the acceleration seen through that difference
 (sinc^2(f dt): -1.8 dB at 2.5 kHz against the true acceleration, the same on both sides).
 Reference bandwidth f_max = 10 kHz: the shear kink makes the acceleration spectrum flat (the
-impulse V F/(k_s G A) at each crossing), and the content above 10 kHz reaches the bands up to
-2.5 kHz through the sampled second difference with weight sinc^4 <= 1e-3 (< 0.01 dB). Higher
-f_max is not usable: above about 12 kHz the periodic-track solution loses accuracy (its spectrum
-rises by 20 dB by 18 kHz, measured), which would pollute the reference.
+impulse V F/(k_s G A) at each crossing), and the displacement content above 10 kHz, which the
+reference leaves out, reaches the band at f through the sampling's images with (f/(f + 10 kHz))^2
+of the amplitude: at most 0.07 dB up to 1 kHz, 0.24 dB at 2 kHz, 0.34 dB at 2.5 kHz (coherent, a
+single crossing). Higher f_max is not usable: above about 12 kHz the periodic-track solution
+loses accuracy (its spectrum rises by 20 dB by 18 kHz, measured), which would pollute the reference.
 
 Windows (linear averages, as the demo's pass-by): from the front wheel 10 m before the observation
 point to the last wheel 10 m after. One wheel, and one car (4 wheels; the train is the same
