@@ -45,7 +45,7 @@ from .params import Track
 from .periodic import PeriodicTrack
 
 CACHE_VERSION = 6      # 4-6: kernels with the shear-wave tail and refined at the support, observation kernels with their kinks (issue 16)
-OBSERVATION_VERSION = 3   # the observation tables': 3, the receptance blended into the shear waves above f_top
+OBSERVATION_VERSION = 3   # the observation tables' (raise it when compute_observation's result changes): 3, blended into the shear waves
 
 
 def cache_dir() -> Path:
