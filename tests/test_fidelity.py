@@ -249,3 +249,25 @@ def test_spread_kink_is_the_patch_average_of_the_kink():
     except ImportError:
         return
     assert max(abs(compiled(yy, b) - x) for yy, x in zip(y, spread_abs(y, b))) < 1e-15
+
+
+def test_smooth_rail_contact_force_converged_in_the_time_step():
+    # Issue 16: the smooth-rail dynamic contact force of the leading wheel of one metro car
+    # (monolithic: the Green's kernels and the vehicle with Hertz contact, implicit in every
+    # step), rms over 0.3-1.5 s, total and in octave bands 16 Hz - 2 kHz, at the default step
+    # 1e-4 s against 5e-5 s: the total within 1 %, every octave within 10 % (the issue's
+    # criterion). Kernels at 16 positions per bay for both (the tabulation's own convergence is
+    # bench/contact_convergence.py's, docs/verification.md). Measured: total -0.5 %, octaves
+    # within 4.3 % (2 kHz; 125 Hz -1.7 %); before the wheel kernels went on to 10 kHz at 1e-4 s,
+    # the 125 Hz octave was 19 % low and the total 3.4 %.
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import contact_convergence as cc
+
+    a = cc.run(16, 1e-4, 0.02, 0.3, 1.2, window=0.0)
+    b = cc.run(16, 5e-5, 0.02, 0.3, 1.2, window=0.0)
+    print("1e-4:", round(a["rms"], 2), np.round(a["oct"], 2), "5e-5:", round(b["rms"], 2), np.round(b["oct"], 2))
+    assert abs(a["rms"] / b["rms"] - 1.0) < 0.01
+    assert np.all(np.abs(a["oct"] / b["oct"] - 1.0) < 0.10), a["oct"] / b["oct"]

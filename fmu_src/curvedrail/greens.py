@@ -44,7 +44,7 @@ from .field import expm_fast
 from .params import Track
 from .periodic import PeriodicTrack
 
-CACHE_VERSION = 6      # 4-6: kernels with the shear-wave tail and refined at the support, observation kernels with their kinks (issue 16)
+CACHE_VERSION = 7      # 4-6: kernels with the shear-wave tail and refined at the support, observation kernels with their kinks; 7: the wheel kernels to 10 kHz (issue 16)
 OBSERVATION_VERSION = 3   # the observation tables' (raise it when compute_observation's result changes): 3, blended into the shear waves
 
 
@@ -133,6 +133,25 @@ def _safe_power(lam: np.ndarray, n: np.ndarray) -> np.ndarray:
     return np.where(tiny, 0.0, lam ** np.where(tiny, 0, n))
 
 
+#: Highest default upper frequency (Hz) of the wheel kernels' quadrature (default_f_max): where
+#: the periodic-track solution is still trusted (it loses accuracy above about 12 kHz).
+WHEEL_F_MAX_HZ = 10_000.0
+
+
+def default_f_max(track: Track, dt: float, response: str = "contact") -> float:
+    """The wheel kernels' default quadrature limit (Hz) for the step dt (s): where the closed-form
+    shear-wave tail applies (:func:`shear_tail_applies`, δt <= 2e-4 s on the metro track), twice
+    the Nyquist frequency, at most WHEEL_F_MAX_HZ, at least the Nyquist frequency (10 kHz at 1e-4 s
+    and 5e-5 s); else, and for the roll kernels, the Nyquist frequency. Ended at the Nyquist
+    frequency, where the tail took over, the smooth-rail contact force's 125 Hz octave at 1e-4 s
+    came out 20 % low against 5e-5 s and against the same 1e-4 s kernels integrated to 10 kHz
+    (docs/verification.md): the tail's approximate damping, not the step."""
+    nyquist = 0.5 / dt
+    if response != "contact" or not shear_tail_applies(track, nyquist, dt):
+        return nyquist
+    return max(nyquist, min(2.0 * nyquist, WHEEL_F_MAX_HZ))
+
+
 def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float, tol: float = 1e-4,
                    memory_s: float = 0.25, n_xi: int = 16, f_max: float | None = None,
                    chunk: int = 256, offsets=None, response: str = "contact", shear_tail: bool = True,
@@ -178,7 +197,7 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     M, dx, dt = lattice(d, V, dt_target)
     n_mem = int(math.ceil(memory_s / dt))
     df = 1.0 / (3.0 * n_mem * dt)
-    fN = 0.5 / dt if f_max is None else float(f_max)
+    fN = default_f_max(track, dt, response) if f_max is None else float(f_max)
     nw = int(math.ceil(fN / df))
     f = (np.arange(nw) + 0.5) * df
     # lattice decomposition of the wheel positions

@@ -66,7 +66,8 @@ RAIL_PARAMETERS = (
     ParamSpec("solver.tol", "1", "Truncation and pruning tolerance of the Green's functions"),
     ParamSpec("solver.memory", "s", "Longest memory of the Green's functions"),
     ParamSpec("solver.n_xi", "", "Load positions per bay at which the Green's functions are tabulated", True),
-    ParamSpec("solver.f_max", "Hz", "Upper limit of the frequency integral of the Green's functions (0: Nyquist of the step)"),
+    ParamSpec("solver.f_max", "Hz", "Upper limit of the frequency integral of the Green's functions (0: twice the Nyquist "
+              "frequency of the step, at most 10 kHz, at least the Nyquist frequency)"),
 )
 
 
