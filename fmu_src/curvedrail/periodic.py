@@ -96,7 +96,9 @@ def bloch_waves(T_sym: np.ndarray, signs: np.ndarray):
 
 def _decaying_power(lam, n):
     """λ**n for |λ|**n <= 1 (n integer), exactly 0 where it underflows below 1e-300."""
-    tiny = n * np.log(np.abs(lam)) < -690.0
+    with np.errstate(divide="ignore", invalid="ignore"):     # λ = 0 (underflowed): log = −inf
+        tiny = n * np.log(np.abs(lam)) < -690.0
+    tiny &= n != 0                                            # λ^0 = 1, also for λ = 0
     return np.where(tiny, 0.0, lam ** np.where(tiny, 0, n))
 
 
@@ -136,7 +138,8 @@ class PeriodicTrack:
         flux = energy_flux(lay, V * self.D[:, None], self.omega)
         # Each pair (λ, 1/λ) sits in columns (j, j + h): keep the right-going one first.
         a, b = np.abs(lam[:, :h]), np.abs(lam[:, h:])
-        near = np.abs(np.log(a)) < 1e-7
+        with np.errstate(divide="ignore"):                   # a wave so evanescent that λ underflowed to 0
+            near = np.abs(np.log(a)) < 1e-7
         first_right = np.where(near, flux[:, :h] > 0, a < b)
         idx = np.arange(h)[None, :]
         iR = np.where(first_right, idx, idx + h)

@@ -64,7 +64,8 @@ class PeriodicTrack3D:
         h = lay.half
         flux = energy_flux(lay, V * D[:, None], w)
         a, b = np.abs(lam[:, :h]), np.abs(lam[:, h:])
-        near = np.abs(np.log(a)) < 1e-7
+        with np.errstate(divide="ignore"):                   # a wave so evanescent that λ underflowed to 0
+            near = np.abs(np.log(a)) < 1e-7
         first_right = np.where(near, flux[:, :h] > 0, a < b)
         idx = np.arange(h)[None, :]
         iR = np.where(first_right, idx, idx + h)
