@@ -59,7 +59,7 @@ def _displacement(case: dict, dt: float):
     offs, P = _loads(case)
     patch = float(case.get("observation", {}).get("contact_patch_m", 0.0))
     L_dec = _decay_length(track, 0.5, 1e-6, "w")
-    nf = int(math.ceil(1.5 * (2.0 * L_dec + offs.max()) / V * f_ref))   # moving_load_response's window
+    nf = int(math.ceil(1.1 * (2.0 * L_dec + offs.max()) / V * f_ref))   # the decay length (1e-6) both sides, +10 %
     T = nf / f_ref                                                       # T f_ref = nf: samples 1/(2 f_ref) apart
     dt_ref = T / (2 * nf)
     t_mid = (x_r + 0.5 * (offs.max() + offs.min()) - s_front) / V     # the train's middle passes x_r
