@@ -51,7 +51,7 @@ def _displacement(case: dict, dt: float):
     from curvedrail.greens import cache_dir
     from curvedrail.moving import _decay_length, moving_load_response, spread_over_patch
 
-    f_ref, q = reference_bandwidth(dt)
+    f_ref, _ = reference_bandwidth(dt)
     track = cases.track_from(case)
     V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
     x_r = float(case.get("observation", {}).get("position_m", 0.0))

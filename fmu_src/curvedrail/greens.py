@@ -359,7 +359,7 @@ BLEND_FROM, BLEND_TO = 1.8, 2.4
 
 def _blend_into_shear_waves(rail, H: np.ndarray, w: np.ndarray, r: np.ndarray, w_a: float, w_b: float):
     """The receptance H (nf, nr) at ω = w (rad/s) and distances r (m) from the source, blended over
-    [w_a, w_b] into the free rail's shear waves, which :func:`_lumped_shear_waves` continues above
+    [w_a, w_b] into the free rail's shear waves, which :func:`_shear_wave_lags` continues above
     w_b: σ H + (1 − σ) H_s, σ a raised cosine from 1 at w_a to 0 at w_b, H_s = :func:`_shear_waves`
     (H itself below the blend). Why: a quadrature of H that stops where a tail of another form
     starts leaves the jump between the two in the kernels as a ripple in r of wavelength c/f at
@@ -372,7 +372,7 @@ def _blend_into_shear_waves(rail, H: np.ndarray, w: np.ndarray, r: np.ndarray, w
     return sig * H + (1.0 - sig) * _shear_waves(rail, w, r)
 
 
-#: Upper limit (Hz) and points of the log-spaced quadrature of _lumped_shear_waves.
+#: Upper limit (Hz) and points of the log-spaced quadrature of _shear_wave_lags.
 SHEAR_F_MAX_HZ = 2e7
 SHEAR_POINTS = 40_000
 #: Lags of the shear waves' part kept apart (the rest summed into the last), and the upper limit
@@ -384,8 +384,10 @@ SHEAR_LAG_F_HZ = 2e5
 SHEAR_LAG_DF_HZ = 50.0
 
 
-def _lumped_shear_waves(rail, r: np.ndarray, dt: float, w_b: float, chunk: int = 2000) -> np.ndarray:
-    """The shear waves' part of the kernels above w_b (rad/s), (len(r), SHEAR_LAGS + 1): lags
+def _shear_wave_lags(rail, r: np.ndarray, dt: float, w_b: float, chunk: int = 2000,
+                     lag0_only: bool = False) -> np.ndarray:
+    """The shear waves' part of the kernels above w_b (rad/s), (len(r), SHEAR_LAGS + 1), or its
+    lag 0 alone (len(r),) with ``lag0_only``: lags
     m < SHEAR_LAGS, (1/π) Re ∫ H_s Z e^{iωmδt} dω, and the later lags' sum in the last column,
     (1/π) Re ∫ H_s (−1/(iω) − Σ_{m<SHEAR_LAGS} Z e^{iωmδt}) dω (the sum of Z e^{iωmδt} over the
     later lags, its e^{iωMδt} part left out: the step response's change after the memory, zero
@@ -395,7 +397,7 @@ def _lumped_shear_waves(rail, r: np.ndarray, dt: float, w_b: float, chunk: int =
     the waves at |r| > c/(ω √(ωτ)) vanish, so the grid need not resolve them). The static shear
     kink's share above the limit is left out: 1e-3 of 1/(k_s G A) for the metro rail."""
     nl = SHEAR_LAGS
-    out = np.zeros((len(r), nl + 1))
+    out = np.zeros((len(r), 1 if lag0_only else nl + 1))
     w1 = max(w_b, 2.0 * np.pi * SHEAR_LAG_F_HZ) if nl > 1 else w_b
     if w1 > w_b:
         dw = 2.0 * np.pi * SHEAR_LAG_DF_HZ
@@ -405,6 +407,9 @@ def _lumped_shear_waves(rail, r: np.ndarray, dt: float, w_b: float, chunk: int =
             ww = w[k:k + chunk]
             Z = (np.exp(1j * ww * dt) - 1.0) / (1j * ww) * dw / np.pi
             Hs = _shear_waves(rail, ww, r)
+            if lag0_only:
+                out[:, 0] += np.real(Hs.T @ Z)
+                continue
             E = Z[:, None] * np.exp(1j * np.outer(ww, np.arange(nl) * dt))          # (nf, nl)
             out[:, :nl] += np.real(Hs.T @ E)
             out[:, nl] += np.real(Hs.T @ (-dw / np.pi / (1j * ww) - E.sum(axis=1)))
@@ -416,8 +421,9 @@ def _lumped_shear_waves(rail, r: np.ndarray, dt: float, w_b: float, chunk: int =
         Z = (np.exp(1j * ww * dt) - 1.0) / (1j * ww)
         Hs = _shear_waves(rail, ww, r)                              # (nf, nr)
         out[:, 0] += np.real(Hs.T @ (Z * g))
-        out[:, 1] += np.real(Hs.T @ ((-1.0 / (1j * ww) - Z) * g))   # damped within a step's travel: lag 1
-    return out
+        if not lag0_only:
+            out[:, 1] += np.real(Hs.T @ ((-1.0 / (1j * ww) - Z) * g))   # damped within a step's travel: lag 1
+    return out[:, 0] if lag0_only else out
 
 
 def _shear_waves(rail, w: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -969,9 +975,8 @@ class ObservationTable:
         """The kinks' table coordinates (r − r_min)/δr."""
         return (self.kink_r - self.r_min) / self.dr
 
-    def rows(self, r: np.ndarray, patch_m: float = 0.0) -> np.ndarray:
-        """Kernels (len(r), memory) at relative positions r; 0 outside the table; with a contact
-        patch of length patch_m (at most 2 δr) the kinks spread over it (:func:`kink_weights`).
+    def rows(self, r: np.ndarray) -> np.ndarray:
+        """Kernels (len(r), memory) at relative positions r; 0 outside the table.
 
         Catmull–Rom cubic in r (a piecewise-linear interpolant would put a kink in the response
         each time a wheel crosses a table point, a spurious tone at V/δr), plus the kinks: for a
@@ -985,7 +990,7 @@ class ObservationTable:
         x = (np.asarray(r, dtype=float) - self.r_min) / self.dr
         inside = np.abs(w).sum(axis=1) > 0
         for k, xk in enumerate(self.kink_x):
-            out += (kink_weights(x, xk, self.dr, 0.5 * patch_m / self.dr) * inside)[:, None] * self.kink_J[k]
+            out += (kink_weights(x, xk, self.dr) * inside)[:, None] * self.kink_J[k]
         return out
 
     def stencil(self, r: np.ndarray):
@@ -1053,8 +1058,8 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     ``shear_kink``: the kernels' part above the quadrature's upper frequency f_top (the Nyquist
     frequency, or ``f_max``) too: the quadrature goes on to BLEND_TO f_top, the receptance blended
     over [BLEND_FROM, BLEND_TO] f_top into the free rail's shear waves
-    (:func:`_blend_into_shear_waves`), and the shear waves above (:func:`_lumped_shear_waves`,
-    lag 0 and the later lags' sum). Without it the shear kink at r = 0 is half its size (the static
+    (:func:`_blend_into_shear_waves`), and the shear waves above (:func:`_shear_wave_lags`,
+    per lag for the first SHEAR_LAGS lags, the later lags summed). Without it the shear kink at r = 0 is half its size (the static
     slope jump 1/(2 k_s G A) instead of 1/(k_s G A)); with it the slope jump is within 1e-3 of
     1/(k_s G A), and no ripple of wavelength c/f_top is left in r (docs/kinks.md).
 
@@ -1108,11 +1113,11 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
         K += np.real(H.T @ (np.exp(1j * np.outer(w, m * dt)) * Z[:, None]))
         if shift:
             K0 += np.real(H0.T @ Z)
-    if shear_kink:            # the shear waves alone above w_b (_lumped_shear_waves)
-        sw = _lumped_shear_waves(track.rail, r_all, dt, w_b)
+    if shear_kink:            # the shear waves alone above w_b (_shear_wave_lags)
+        sw = _shear_wave_lags(track.rail, r_all, dt, w_b)
         K[:, :sw.shape[1]] += sw
         if shift:
-            K0 += _lumped_shear_waves(track.rail, r_all - shift, dt, w_b)[:, 0]
+            K0 += _shear_wave_lags(track.rail, r_all - shift, dt, w_b, lag0_only=True)
     if shift:
         K[:, 0] = K0
     # Taper over the outer metre of the influence range, so that a wheel entering or leaving it
