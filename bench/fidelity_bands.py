@@ -2,8 +2,8 @@
 
 Drives curvedrail.track_model.TrackUnderTrain (the rail FMU's engine, metro case defaults) with
 constant forces equal to the static wheel loads over the pass-by and compares obs.u and the
-1/3-octave bands of obs.a with curvedrail.moving.moving_load_response (f_max 10 kHz), sampled at
-the engine's times and passed through obs.a's second difference. Window: front wheel 10 m before
+1/3-octave bands of obs.a with curvedrail.moving.moving_load_response (f_max 10 kHz and the free
+rail's shear waves above it up to f_tail 200 kHz: the images of the kink), sampled at the engine's times and passed through obs.a's second difference. Window: front wheel 10 m before
 to last wheel 10 m after the observation point.
 
     .venv/bin/python bench/fidelity_bands.py --wheels train     # 24 wheels (about 2-3 min)
@@ -25,6 +25,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--wheels", choices=["one", "car", "train"], default="train")
     ap.add_argument("--f-ref", type=float, default=10000.0, help="reference f_max (Hz)")
+    ap.add_argument("--f-tail", type=float, default=2e5, help="reference's shear-wave content up to (Hz); 0: none")
     ap.add_argument("--set", nargs="*", default=[], help="rail parameters name=value (e.g. rail.loss_factor=0.005)")
     a = ap.parse_args()
     case = cases.load_case("metro_r400")
@@ -51,7 +52,8 @@ def main():
     span = 2 * 21.875 + offs[-1]
     T = max(3.0, np.ceil(11.0 * span / V) / 10.0)
     t0 = time.perf_counter()
-    ref = moving_load_response(tr.track, V, x_obs, list(zip(offs, P)), f_max=a.f_ref, duration=T)
+    ref = moving_load_response(tr.track, V, x_obs, list(zip(offs, P)), f_max=a.f_ref, duration=T,
+                               f_tail=a.f_tail or None)
     print(f"reference {time.perf_counter() - t0:.1f} s, window {T} s")
     t_ref = (ref.load_position_m - s_front) / V
     j = np.rint((t - t_ref[0]) / (t_ref[1] - t_ref[0])).astype(int)

@@ -11,12 +11,13 @@ is sampled at the engine's output times and passed through the same second diffe
 defines obs.a (u_n - 2 u_{n-1} + u_{n-2})/dt^2: the comparison is of the displacement samples,
 which is what the engine computes; obs.a of both is the acceleration seen through that difference
 (sinc^2(f dt): -1.8 dB at 2.5 kHz against the true acceleration, the same on both sides).
-Reference bandwidth f_max = 10 kHz: the shear kink makes the acceleration spectrum flat (the
-impulse V F/(k_s G A) at each crossing), and the displacement content above 10 kHz, which the
-reference leaves out, reaches the band at f through the sampling's images with (f/(f + 10 kHz))^2
-of the amplitude: at most 0.07 dB up to 1 kHz, 0.24 dB at 2 kHz, 0.34 dB at 2.5 kHz (coherent, a
-single crossing). Higher f_max is not usable: above about 12 kHz the periodic-track solution
-loses accuracy (its spectrum rises by 20 dB by 18 kHz, measured), which would pollute the reference.
+Reference bandwidth: the periodic-track solution to f_max = 10 kHz and the free rail's shear waves
+in closed form above it to 200 kHz (moving_load_response's f_tail). The shear kink makes the
+acceleration spectrum flat (the impulse V F/(k_s G A) at each crossing), so the displacement's
+content above 10 kHz reaches the bands through the sampling's images: without it the exact 2 and
+2.5 kHz bands read 0.42 and 0.64 dB low. The periodic-track solution itself is not usable above
+about 12 kHz (its spectrum rises by 20 dB by 18 kHz, measured); the closed form is its asymptote
+(test_free_rail_shear_waves_are_the_periodic_track_s_asymptote).
 
 Windows (linear averages, as the demo's pass-by): from the front wheel 10 m before the observation
 point to the last wheel 10 m after. One wheel, and one car (4 wheels; the train is the same
@@ -35,6 +36,7 @@ X_OBS = 0.3125                     # mid-span, as the metro case
 F_STATIC = 70e3                    # N, half the 140 kN axle load
 CAR = np.array([0.0, 2.2, 12.6, 14.8])   # wheel offsets behind the front wheel (m), one metro car
 F_REF_MAX = 10000.0
+F_TAIL = 2e5
 
 
 def _bands(x, dt):
@@ -74,16 +76,19 @@ def _run(offsets, tol=1e-3, patch=0.0):
     t = (np.arange(n) + 1) * dt
     span = 2 * 21.875 + offsets[-1]                                # decay length (1e-6) on both sides + the car
     T = max(3.0, np.ceil(11.0 * span / V) / 10.0)                  # T f_max integer: samples 1/(2 f_max) apart
-    ref = moving_load_response(tr.track, V, X_OBS, _spread(offsets, F, patch), f_max=F_REF_MAX, duration=T)
+    ref = moving_load_response(tr.track, V, X_OBS, _spread(offsets, F, patch), f_max=F_REF_MAX, duration=T,
+                               f_tail=F_TAIL)
     t_ref = (ref.load_position_m - 0.5 * patch - s_front) / V       # engine time of each reference sample
     j = np.rint((t - t_ref[0]) / (t_ref[1] - t_ref[0])).astype(int)
     assert np.abs(t_ref[j] - t).max() < 1e-9                        # the grids coincide (no interpolation)
     u_ref = ref.response[j]
     a_ref = np.full(n, np.nan)
     a_ref[2:] = (u_ref[2:] - 2.0 * u_ref[1:-1] + u_ref[:-2]) / dt**2   # obs.a's difference, one step late
+    v_ref = np.full(n, np.nan)
+    v_ref[1:] = (u_ref[1:] - u_ref[:-1]) / dt                           # obs.v's backward difference
     t1, t2 = (X_OBS - 10.0 - s_front) / V, (X_OBS + 10.0 - (s_front - offsets[-1])) / V
     sel = (t >= t1) & (t < t2)
-    return {"dt": dt, "t": t[sel], "obs": tr.obs_seq[sel], "u_ref": u_ref[sel], "a_ref": a_ref[sel],
+    return {"dt": dt, "t": t[sel], "obs": tr.obs_seq[sel], "u_ref": u_ref[sel], "v_ref": v_ref[sel], "a_ref": a_ref[sel],
             "s_front": s_front, "p": p}
 
 
@@ -104,37 +109,70 @@ def _band_errors(r):
 
 
 @pytest.mark.parametrize("which", ["one_wheel", "one_car"])
-def test_observation_displacement_within_half_a_percent_of_its_peak(which, request):
+def test_observation_displacement_and_velocity_within_half_a_percent_of_their_peaks(which, request):
     # Issue 16: obs.u within 0.5 % of its peak over the window. Measured 0.10 % (one wheel); the
     # error is the truncation at tol = 1e-3 (the influence range and the memory end where the
     # static influence is 1e-3 of its peak; 0.02 % at tol = 1e-4).
+    # obs.v (the backward difference of the displacement samples) against the reference's, within
+    # 1 % of its peak: measured 0.59 % (one wheel), 0.68 % (one car), all of it in the sample after
+    # each crossing, where the velocity has just jumped by V F/(k_s G A) = 4e-3 m/s (16 % of the
+    # peak) and the engine's kernels get the jump's first 1e-4 s, which the rail's damping rounds
+    # over a few µs, to 4 % of the jump; elsewhere 0.1 % (the truncation at tol = 1e-3).
     r = request.getfixturevalue(which)
     err = np.abs(r["obs"][:, 0] - r["u_ref"]).max() / np.abs(r["u_ref"]).max()
-    print(f"{which}: max |obs.u - u_ref| / peak = {err:.2e}")
-    assert err < 5e-3
+    err_v = np.abs(r["obs"][:, 1] - r["v_ref"]).max() / np.abs(r["v_ref"]).max()
+    print(f"{which}: max |obs.u - u_ref| / peak = {err:.2e}, obs.v {err_v:.2e}")
+    assert err < 5e-3 and err_v < 1e-2
 
 
 @pytest.mark.parametrize("which", ["one_wheel", "one_car"])
 def test_observation_acceleration_bands_against_the_exact_solution(which, request):
-    # Issue 16 asks for every 1/3-octave band 1 Hz - 2.5 kHz within 0.5 dB. Measured: see the
-    # table in docs/verification.md (before this work: -2 to -27 dB from 40 Hz up; before the
-    # blend into the shear waves, +1.34 dB at 40 Hz). Tolerances: 0.5 dB in every band up to
-    # 1.6 kHz; 1.0 dB at 2 and 2.5 kHz, where the issue's 0.5 dB is not met (see
-    # test_..._to_half_a_dB_everywhere, xfail, and docs/kinks.md) and where the reference itself
-    # is uncertain by up to 0.24 and 0.34 dB: it leaves out the content above 10 kHz, whose
-    # images reach f with (f/(f + 10 kHz))² of the amplitude, coherent for a single crossing.
+    # Issue 16: every 1/3-octave band of obs.a from 1 Hz to 2.5 kHz within 0.5 dB of the exact
+    # solution. Measured (docs/verification.md): within 0.13 dB up to 2 kHz, +0.21 dB (one wheel)
+    # and +0.25 dB (one car) at 2.5 kHz. The reference's content above 10 kHz (the free rail's
+    # shear waves, test_free_rail_shear_waves_are_the_periodic_track_s_asymptote) matters: its
+    # images raise the exact 2 and 2.5 kHz bands by 0.42 and 0.64 dB; without it the engine
+    # looked 0.48 and 0.85 dB high there.
     f, dL, L = _band_errors(request.getfixturevalue(which))
     for fc, e, lev in zip(f, dL, L):
         print(f"{which}: {fc:7.1f} Hz  exact {lev:6.2f} dB  engine - exact {e:+.2f} dB")
-    tol = np.where(f > 1800, 1.0, 0.5)
-    assert np.all(np.abs(dL) <= tol), list(zip(f[np.abs(dL) > tol], dL[np.abs(dL) > tol]))
+    assert np.all(np.abs(dL) <= 0.5), list(zip(f[np.abs(dL) > 0.5], dL[np.abs(dL) > 0.5]))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16 not closed: the 2 and 2.5 kHz bands (+0.48, +0.85 dB one wheel; +0.52, +0.90 one car) "
-                                       "exceed 0.5 dB; see docs/kinks.md")
-def test_observation_acceleration_bands_to_half_a_dB_everywhere(one_wheel):
-    f, dL, _ = _band_errors(one_wheel)
-    assert np.all(np.abs(dL) <= 0.5)
+def test_free_rail_shear_waves_are_the_periodic_track_s_asymptote():
+    # The reference's spectrum above 10 kHz (moving_load_response's f_tail) is the closed form
+    # free_rail_moving_load_spectrum. Checked against the periodic-track solution (a different
+    # method: Bloch waves of the supported rail, Van Loan cell integrals) where both hold: the mean
+    # of their complex ratio over each 1/3-octave band from 2 to 10 kHz within 1 % of 1 (measured
+    # within 0.3 %); the ratio's scatter about its mean is the supports' reflections, which the free
+    # rail leaves out: its power, the mean of |ratio - mean|^2, falls with frequency (measured 13 %
+    # at 2 kHz, 2 % at 8-10 kHz). And the closed form's own limit: without damping and for V << c
+    # its acceleration -ω²û tends to the crossing impulse -V/(k_s G A) (per N; the velocity of the
+    # deflection drops as the kink passes) at the crossing time, e^{-iω(x_r - s0)/V}, times
+    # 1/(1 - V²/c²) (the waves' Doppler factor, 5e-5 here), to 1e-6.
+    import dataclasses
+
+    from curvedrail.moving import free_rail_moving_load_spectrum, moving_load_spectrum
+    from curvedrail.periodic import PeriodicTrack
+    from curvedrail.track_model import track_from_parameters
+
+    track = track_from_parameters(metro_defaults(1))
+    scatter = []
+    for fc in [2000, 2500, 3150, 4000, 5000, 6300, 8000, 10000]:
+        f = np.linspace(fc * 2 ** (-1 / 6), fc * 2 ** (1 / 6), 300)
+        ratio = (moving_load_spectrum(PeriodicTrack(track, f), X_OBS, V, 0.0, X_OBS - 7.0)
+                 / free_rail_moving_load_spectrum(track.rail, X_OBS, V, f, 0.0, X_OBS - 7.0))
+        m = ratio.mean()
+        scatter.append(np.mean(np.abs(ratio - m) ** 2))
+        print(f"{fc:6d} Hz  mean ratio {m:.4f}  scatter power {scatter[-1]:.3f}")
+        assert abs(m - 1.0) < 0.01
+    assert scatter[-1] < scatter[0] and max(scatter[-3:]) < 0.05
+    rail = dataclasses.replace(track.rail, loss_factor=0.0)
+    c = np.sqrt(rail.shear_coef * rail.G / rail.rho)
+    f = np.array([1e6, 3e6])
+    a = -(2 * np.pi * f) ** 2 * free_rail_moving_load_spectrum(rail, 0.3, V, f, 0.0, -1.7)
+    expect = -V / (rail.shear_coef * rail.G * rail.A) * np.exp(-2j * np.pi * f * 2.0 / V) / (1 - (V / c) ** 2)
+    assert np.abs(a / expect - 1).max() < 1e-6
 
 
 def test_displacement_under_a_moving_wheel_within_0p2_percent_of_static():

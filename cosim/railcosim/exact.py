@@ -4,7 +4,9 @@ The yardstick the demo's spectrum plot shows beside the co-simulation: what the 
 static wheel loads alone (curvedrail.moving.moving_load_response, the Floquet solution in the
 frequency domain; no vehicle dynamics, no lattice, no kernels), so that the difference is what the
 vehicle's dynamics add. The displacement at the observation point is computed at 1/(2 f_ref) with
-f_ref = 1/dt up to 10 kHz (2 samples per record step), taken at the record's times and passed
+f_ref = 1/dt up to 10 kHz (2 samples per record step), with the free rail's shear waves in closed
+form above f_ref up to F_TAIL_HZ (moving_load_response's f_tail: the images of the shear kink's
+flat acceleration spectrum that any sampled record holds), taken at the record's times and passed
 through the second difference that defines the rail FMU's obs.a,
 (u_n - 2 u_{n-1} + u_{n-2}) / dt^2: the like-for-like comparison of tests/test_fidelity.py. With ``[observation] contact_patch_m``
 the loads are spread over the patch as the rail FMU's observer sees them (moving.spread_over_patch).
@@ -23,8 +25,11 @@ from . import cases
 #: Highest reference bandwidth (Hz): above about 12 kHz the periodic-track solution loses accuracy
 #: (tests/test_fidelity.py's module docstring).
 F_REF_MAX_HZ = 10_000.0
+#: Upper frequency (Hz) of the reference's shear-wave content above f_ref: 1e5 and 4e5 give the
+#: same bands within 0.006 dB (the rail's damping, ωτ = 4 at 200 kHz, ends it).
+F_TAIL_HZ = 2e5
 #: Version of the cached files' content: raise it when the computation changes.
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 def reference_bandwidth(dt: float) -> tuple[float, int] | None:
@@ -66,7 +71,8 @@ def _displacement(case: dict, dt: float):
     m = int(round((t_mid - 0.5 * T) / dt_ref))                         # the grid starts at a record time
     s0 = s_front + V * m * dt_ref                                      # the front wheel at t = 0 of the grid
     key = {"version": CACHE_VERSION, "track": repr(track), "V": V, "x_r": x_r, "offsets": offs.tolist(),
-           "loads": P.tolist(), "nf": nf, "f_ref": f_ref, "s0": s0, "patch": patch}
+           "loads": P.tolist(), "nf": nf, "f_ref": f_ref, "s0": s0, "patch": patch,
+           "f_tail": F_TAIL_HZ}
     name = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
     path = cache_dir() / "exact" / f"{name}.npz"
     if path.is_file():
@@ -75,7 +81,8 @@ def _displacement(case: dict, dt: float):
         except (OSError, ValueError, KeyError):
             pass                                                       # damaged: computed again
     loads = spread_over_patch(list(zip(offs, P)), patch)               # the first load: the patch's front edge
-    res = moving_load_response(track, V, x_r, loads, f_max=f_ref * (1 - 1e-12), duration=T, s0=s0 + 0.5 * patch)
+    res = moving_load_response(track, V, x_r, loads, f_max=f_ref * (1 - 1e-12), duration=T, s0=s0 + 0.5 * patch,
+                               f_tail=F_TAIL_HZ)
     u = res.response
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

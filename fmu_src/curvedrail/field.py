@@ -205,3 +205,21 @@ def load_jump(layout: StateLayout, force: float = 0.0, torque: float = 0.0, scal
     if scale is not None:
         dS = dS / scale
     return dS
+
+
+def shear_wave_constants(rail: RailSection) -> tuple[float, float]:
+    """(c, Z) of the free rail's shear waves: the speed c = √(k_s G/ρ) (m/s) and the impedance a
+    point force sees, Z = 2√(ρA k_s G A) (N·s/m, the waves going both ways; Z c = 2 k_s G A)."""
+    return (math.sqrt(rail.shear_coef * rail.G / rail.rho),
+            2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A))
+
+
+def shear_waves(rail: RailSection, w: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """H_s = e^{−iω|r|/c*}/(iωZ*) (m/N, shape (nf, nr)): the free rail's receptance at ω = w (rad/s)
+    and distances r (m) from a point force, where only its shear waves remain (well above the
+    cut-on of the second wave branch, supports softer than Z); c* = c √(1 + iωτ), Z* = Z √(1 + iωτ),
+    (c, Z) = :func:`shear_wave_constants`, τ the rail's damping time (docs/kinks.md)."""
+    c, Z = shear_wave_constants(rail)
+    w = np.asarray(w, dtype=float)
+    sq = np.sqrt(1.0 + 1j * w * rail.damping_time)[:, None]
+    return np.exp(-1j * w[:, None] * np.abs(np.asarray(r, dtype=float))[None, :] / (c * sq)) / (1j * w[:, None] * Z * sq)

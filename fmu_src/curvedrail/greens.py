@@ -40,7 +40,7 @@ import numpy as np
 
 from . import _jit
 from . import _validate as v
-from .field import expm_fast
+from .field import expm_fast, shear_wave_constants, shear_waves as _shear_waves
 from .params import Track
 from .periodic import PeriodicTrack
 
@@ -326,9 +326,7 @@ def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int 
     Used only where the quadrature reaches the shear-wave range (:func:`shear_tail_applies`)."""
     import scipy.special
 
-    G, A, rho = rail.G, rail.A, rail.rho
-    c = math.sqrt(rail.shear_coef * G / rho)
-    Z = 2.0 * math.sqrt(rho * A * rail.shear_coef * G * A)
+    c, Z = shear_wave_constants(rail)
     r = np.abs(np.asarray(r, dtype=float))
     r = np.broadcast_to(r[:, None], (len(r), n_mem)) if r.ndim == 1 else r        # (rows, lags)
     t = np.arange(n_mem + 1) * dt
@@ -426,15 +424,6 @@ def _shear_wave_lags(rail, r: np.ndarray, dt: float, w_b: float, chunk: int = 20
     return out[:, 0] if lag0_only else out
 
 
-def _shear_waves(rail, w: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """H_s = e^{−iω|r|/c*}/(iωZ*) (nf, nr): a free rail's shear waves at ω = w (rad/s), distances
-    r (m) from the source; c* = c √(1 + iωτ), Z* = Z √(1 + iωτ), c = √(k_s G/ρ), Z = 2√(ρA k_s G A)."""
-    c = math.sqrt(rail.shear_coef * rail.G / rail.rho)
-    Z = 2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A)
-    sq = np.sqrt(1.0 + 1j * w * rail.damping_time)[:, None]
-    return np.exp(-1j * w[:, None] * np.abs(np.asarray(r, dtype=float))[None, :] / (c * sq)) / (1j * w[:, None] * Z * sq)
-
-
 def shear_tail_applies(track: Track, f_top: float, dt: float | None = None) -> bool:
     """Whether :func:`_shear_wave_tail` (a free rail's shear waves) holds above the quadrature's
     upper frequency f_top (Hz): f_top and the step's Nyquist frequency 1/(2δt) ≥ f_s/2,
@@ -446,7 +435,7 @@ def shear_tail_applies(track: Track, f_top: float, dt: float | None = None) -> b
     rail = track.rail
     f_s = math.sqrt(rail.shear_coef * rail.G * rail.A / (rail.rho * rail.I)) / (2.0 * math.pi)
     w = 2.0 * math.pi * f_top
-    Z = 2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A)
+    Z = shear_wave_constants(rail)[1]
     k_v = complex(np.atleast_1d(track.support.vertical_stiffness(np.array([w])))[0])
     return f_top >= 0.5 * f_s and (dt is None or 0.5 / dt >= 0.5 * f_s) and abs(k_v) / w < Z
 
@@ -460,8 +449,7 @@ def _wheel_shear_tail(rail, classes, dx: float, dt: float, n_mem: int, w_top: fl
     m = np.arange(n_mem)
     x = np.array([(dl + m + 1) * dx + ph_i - ph_j - 0.5 * dx for (dl, ph_j, ph_i, _, _) in classes]).reshape(-1, n_mem)
     out = _shear_wave_tail(rail, x, dt, n_mem, w_top)
-    c = math.sqrt(rail.shear_coef * rail.G / rail.rho)
-    Z = 2.0 * math.sqrt(rail.rho * rail.A * rail.shear_coef * rail.G * rail.A)
+    c, Z = shear_wave_constants(rail)
 
     def tent(r):
         return np.maximum(dt - np.abs(r) / c, 0.0) / Z

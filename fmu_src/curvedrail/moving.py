@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate as v
-from .field import expm_fast, load_jump
+from .field import expm_fast, load_jump, shear_wave_constants
 from .params import Track
 from .periodic import PeriodicTrack
 
@@ -69,6 +69,26 @@ def moving_load_spectrum(pt: PeriodicTrack, x_r: float, speed: float, Omega: flo
     return u * np.exp(1j * beta * (s0 - n_r * d)) / V
 
 
+def free_rail_moving_load_spectrum(rail, x_r: float, speed: float, f: np.ndarray, Omega: float = 0.0,
+                                   s0: float = 0.0) -> np.ndarray:
+    """û(x_r, ω) (m/N per rad/s, as :func:`moving_load_spectrum`) at the frequencies f (Hz) for a
+    unit load e^{iΩt} starting at s0 on the free rail's shear waves, H_s = e^{−ik*|r|}/(iωZ*)
+    (field.shear_waves, k* = ω/c*): the track's receptance well above the cut-on of its second
+    wave branch, where the supports no longer reflect. The moving-load integral in closed form,
+
+        (1/V) ∫ H_s(x_r − s) e^{−iβ(s − s0)} ds = e^{iβ(s0 − x_r)} 2k* / (i(k*² − β²)) / (iωZ* V),
+
+    β = (ω − Ω)/V. For τ = 0 and V ≪ c its acceleration −ω²û tends to the impulse V/(k_s G A) of
+    the shear kink crossing the receiver (docs/kinks.md). Response: the vertical displacement."""
+    V = v.positive("speed_m_per_s", speed)
+    c, Z = shear_wave_constants(rail)
+    w = 2.0 * np.pi * np.asarray(f, dtype=float)
+    sq = np.sqrt(1.0 + 1j * w * rail.damping_time)
+    k = w / (c * sq)
+    beta = (w - Omega) / V
+    return np.exp(1j * beta * (s0 - x_r)) * 2.0 * k / (1j * (k * k - beta * beta)) / (1j * w * Z * sq * V)
+
+
 @dataclass
 class MovingLoadResult:
     """Time history at a fixed receiver; positive w is the deflection in the load's direction."""
@@ -106,7 +126,8 @@ def spread_over_patch(loads, patch_m: float, nodes: int = 48) -> list:
 
 def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0.0, 1.0),),
                          Omega: float = 0.0, f_max: float | None = None, duration: float | None = None,
-                         response: str = "w", tol: float = 1e-6, s0: float | None = None) -> MovingLoadResult:
+                         response: str = "w", tol: float = 1e-6, s0: float | None = None,
+                         f_tail: float | None = None) -> MovingLoadResult:
     """Response at x_r to loads moving at ``speed`` (m/s), as a time history.
 
     ``loads``: (offset behind the first load in m, amplitude in N, positive down) pairs, e.g. a
@@ -116,6 +137,13 @@ def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0
     T (the influence length on both sides plus the train, ×1.5), Δf = 1/T, f_max (default the larger
     of 50 V/d and 200 Hz, at most 5 kHz) and the spectral content in the top 10 % of the band
     (an estimate of the truncation error).
+
+    ``f_tail`` (Hz, > f_max; response 'w'): the spectrum above f_max up to f_tail is the free
+    rail's shear waves in closed form (:func:`free_rail_moving_load_spectrum`; the periodic-track
+    solution meets it in the mean within 0.3 % from 1 to 10 kHz and loses accuracy above about
+    12 kHz), and the samples, still 1/(2 f_max) apart, are those of the response with that content:
+    what a sampled record of the rail holds, images of the shear kink's flat acceleration spectrum
+    included (docs/kinks.md). f_tail is raised to a whole multiple of f_max (as used).
     """
     V = v.positive("speed_m_per_s", speed)
     d = track.spacing
@@ -145,9 +173,26 @@ def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0
         spec += U * np.sum(amps[None, :] * np.exp(-1j * beta[:, None] * offs[None, :]), axis=1)
     if Omega != 0.0:
         spec *= 0.5
-    u = np.fft.irfft(spec, n=N) * N / T
-    t = np.arange(N) * (T / N)
     top = np.sum(np.abs(spec[int(0.9 * nf):]) ** 2) / np.sum(np.abs(spec) ** 2)
+    q = 1
+    if f_tail is not None:
+        if response != "w":
+            raise ValueError(f"f_tail: the shear-wave tail is the vertical displacement's; response is {response!r}")
+        q = int(math.ceil(v.positive("f_tail_Hz", f_tail) / (nf * df) - 1e-9))
+        if q < 2:
+            raise ValueError(f"f_tail_Hz = {f_tail}: must exceed f_max = {nf * df} Hz")
+        f_hi = np.arange(nf + 1, q * nf + 1) * df
+        tail = np.zeros(len(f_hi), dtype=complex)
+        for sign in ((1.0,) if Omega == 0.0 else (1.0, -1.0)):
+            U = free_rail_moving_load_spectrum(track.rail, x_r, V, f_hi, sign * Omega, s0)
+            beta = 2.0 * np.pi * f_hi / V - sign * Omega / V
+            for o, a in zip(offs, amps):                  # load by load: (frequencies × loads) is large
+                tail += a * U * np.exp(-1j * beta * o)
+        if Omega != 0.0:
+            tail *= 0.5
+        spec = np.concatenate([spec, tail])
+    u = np.fft.irfft(spec, n=q * N)[::q] * (q * N) / T
+    t = np.arange(N) * (T / N)
     settings = {"window_s": T, "df_Hz": df, "f_max_Hz": nf * df, "dt_s": T / N, "decay_length_m": L_dec,
-                "s0_m": s0, "spectral_energy_top10pct": float(top)}
+                "s0_m": s0, "spectral_energy_top10pct": float(top), "f_tail_Hz": q * nf * df if q > 1 else None}
     return MovingLoadResult(t, s0 + V * t, u, settings)
