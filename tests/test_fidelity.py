@@ -309,3 +309,70 @@ def test_smooth_rail_contact_force_converged_in_the_time_step():
     print("1e-4:", round(a["rms"], 2), np.round(a["oct"], 2), "5e-5:", round(b["rms"], 2), np.round(b["oct"], 2))
     assert abs(a["rms"] / b["rms"] - 1.0) < 0.01
     assert np.all(np.abs(a["oct"] / b["oct"] - 1.0) < 0.10), a["oct"] / b["oct"]
+
+
+def test_the_rail_fmu_over_the_metro_pass_by_with_static_loads(tmp_path):
+    # Issue 16's check on the artefact itself: CurvedRailTrack.fmu of the metro case as
+    # `curvedrail demo` builds it (24 wheels, substep interface K = 8, Green's functions shipped),
+    # through fmpy, driven with constant forces equal to the static wheel loads over the whole
+    # pass-by, against the exact solution for the same train (railcosim.exact: the periodic-track
+    # solution to 10 kHz, the free rail's shear waves above; another method, no lattice, no
+    # kernels). Over the issue's window (front wheel 10 m before to last wheel 10 m after the
+    # accelerometer): obs.u within 0.5 % of its peak, obs.v within 1 % of its peak (the sample
+    # after each crossing, test_observation_displacement_and_velocity...), every 1/3-octave band
+    # of obs.a from 1 Hz to 2.5 kHz within 0.5 dB. Measured: see the print (docs/verification.md).
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from railcosim import build, cases
+    from railcosim.exact import constant_load_response
+    from railcosim.spectra import band_levels, third_octave_bands
+    from curvedrail.vehicle import VehicleModel
+
+    case = cases.load_case("metro_r400")
+    model = VehicleModel(cases.train_from(case))
+    s0, P = model.wheel_positions(cases.front_position(case)), model.static_wheel_loads()
+    n, K = len(s0), build.substeps_of(case)
+    fmu = build.build_rail_fmu(build.rail_parameters_from_case(case, s0), n, tmp_path, static_forces=P,
+                               ship_greens=True, substeps=K)
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu, unzipdir=str(tmp_path / "x")),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="rail")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setInteger([vr["coupling.substeps"]], [K])
+    f_vr = [vr[f"F_sub[{i + 1},{k + 1}]"] for i in range(n) for k in range(K)]
+    s.setReal(f_vr, [float(P[i]) for i in range(n) for k in range(K)])
+    s.exitInitializationMode()
+    dt = float(case["simulation"]["dt_s"])
+    V, x_r = float(case["train"]["speed_m_per_s"]), float(case["observation"]["position_m"])
+    s_front, last = float(s0[0]), float(s0[0] - s0[-1])
+    t_end = (x_r + 10.0 + last - s_front) / V
+    n_comm = int(np.ceil(t_end / (K * dt)))
+    out_vr = [vr[f"obs.{q}_sub[{k + 1}]"] for q in "uva" for k in range(K)]
+    obs = np.empty((n_comm * K, 3))
+    for j in range(n_comm):
+        s.setReal(f_vr, [float(P[i]) for i in range(n) for k in range(K)])
+        s.doStep(j * K * dt, K * dt)
+        obs[j * K:(j + 1) * K] = np.reshape(s.getReal(out_vr), (3, K)).T
+    s.terminate()
+    s.freeInstance()
+    t = (np.arange(n_comm * K) + 1) * dt
+    u_ref, a_ref = constant_load_response(case, t, dt)
+    v_ref = np.full(len(t), np.nan)
+    v_ref[1:] = (u_ref[1:] - u_ref[:-1]) / dt
+    sel = (t >= (x_r - 10.0 - s_front) / V) & (t < t_end)
+    assert np.isfinite(u_ref[sel]).all() and np.isfinite(a_ref[sel]).all()
+    err_u = np.abs(obs[sel, 0] - u_ref[sel]).max() / np.abs(u_ref[sel]).max()
+    err_v = np.abs(obs[sel, 1] - v_ref[sel]).max() / np.abs(v_ref[sel]).max()
+    bands = third_octave_bands(1.0, 2500.0)
+    Lr = band_levels(a_ref[sel], 1.0 / dt, bands).level_dB
+    dL = band_levels(obs[sel, 2], 1.0 / dt, bands).level_dB - Lr
+    ok = np.isfinite(Lr)
+    print(f"rail FMU, {n} wheels, {sel.sum() * dt:.2f} s: obs.u {err_u:.2e}, obs.v {err_v:.2e} of the peak; "
+          f"bands engine - exact: " + ", ".join(f"{f:.0f} Hz {d:+.2f}" for f, d in zip(bands.centre_Hz[ok], dL[ok])))
+    assert ok.sum() >= 33                        # 1 Hz to 2.5 kHz: the window (8.3 s) resolves them all
+    assert err_u < 5e-3 and err_v < 1e-2
+    assert np.all(np.abs(dL[ok]) <= 0.5), list(zip(bands.centre_Hz[ok][np.abs(dL[ok]) > 0.5], dL[ok][np.abs(dL[ok]) > 0.5]))
