@@ -209,6 +209,7 @@ GOOD_FLAG_VALUES = {
     "--f-min": ["1", "10.5"], "--f-max": ["200", "5000"], "--n": ["2", "8"], "--load-position": ["support", "midspan", "0.1"],
     "--response-offsets": ["0", "0.3"], "--load": ["force", "torque", "lateral"], "--response": ["w", "phi", "lateral"],
     "--speed": ["13.9", "40"], "--load@moving-load": ["70000", "-1000"], "--receiver": ["0.3", "12"], "--f-max@moving-load": ["500"],
+    "--lateral-load": ["10000", "-5000"],
     "--algorithm": ["jacobi", "gauss-seidel", "pipelined", "iterative"], "--step": ["1e-4", "5e-4"],
     "--substeps": ["0", "4", "8"], "--duration": ["0.01", "0.05"], "--record-every": ["1", "2"], "--workers": ["1"],
     "--form": ["force", "contact"], "--form@build-fmus": ["force", "contact", "both"],
@@ -217,7 +218,7 @@ GOOD_FLAG_VALUES = {
 
 FLAGS = {
     "receptance": ["--f-min", "--f-max", "--n", "--load-position", "--response-offsets", "--load", "--response"],
-    "moving-load": ["--speed", "--load", "--receiver", "--f-max", "--train"],
+    "moving-load": ["--speed", "--load", "--receiver", "--f-max", "--train", "--lateral-load"],
     "build-fmus": ["--no-greens", "--form"],
     "simulate": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress", "--form", "--csv"],
     "demo": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress", "--form", "--csv"],

@@ -101,7 +101,7 @@ def _check_moving_load(args) -> None:
     from .moving_job import check_moving_load
 
     case = _load(args)
-    check_moving_load(case, args.speed, args.load, args.receiver, args.train, args.f_max)
+    check_moving_load(case, args.speed, args.load, args.receiver, args.train, args.f_max, args.lateral_load)
     _out_file("--out", args.out, (".csv",))
     if args.plot is not None:
         _out_file("--plot", args.plot, _image_suffixes())
@@ -196,7 +196,8 @@ def _add_build_fmus(sub):
 def _moving_load(args) -> int:
     from .moving_job import run_moving_load
 
-    res = run_moving_load(args.case, args.out, args.plot, args.speed, args.load, args.receiver, args.train, args.f_max)
+    res = run_moving_load(args.case, args.out, args.plot, args.speed, args.load, args.receiver, args.train, args.f_max,
+                          args.lateral_load)
     print(res.summary())
     return 0
 
@@ -213,6 +214,9 @@ def _add_moving_load(sub):
     p.add_argument("--receiver", type=_number, help="receiver position, m (default: the case's observation point)")
     p.add_argument("--train", action="store_true", help="periodic track: every wheel of the case's train")
     p.add_argument("--f-max", type=_number, help="periodic track: highest frequency, Hz")
+    p.add_argument("--lateral-load", type=_number,
+                   help="periodic track: also a lateral force per wheel at the top of the head, N, outward; "
+                        "the rail in both planes, with a lateral_receiver_m column")
     p.set_defaults(func=_moving_load, check=_check_moving_load)
 
 

@@ -4,7 +4,11 @@ Periodic track: the receiver is the case's observation point; the loads are one 
 of the case's train (70 kN for the metro preset), or with ``train=True`` every wheel of the train
 at its offset. Finite beam: delegated to :mod:`railcosim.moving_finite_job`. CSV columns (periodic):
 ``time_s, load_position_m, w_down_receiver_m, phi_receiver_rad`` (deflection positive down for the
-downward loads; load position of the front load).
+downward loads; φ the twist about the tangent under them, the core's sign as the finite beam's
+job; load position of the front load). With a lateral load per wheel (``lateral_N``,
+at the top of the head, positive outward) the track is the one with both planes
+(cases.track3d_from, docs/physics-lateral.md) for every column, and ``lateral_receiver_m`` (the
+head's lateral displacement, outward) is added; φ is then positive when the head moves outward.
 """
 from __future__ import annotations
 
@@ -31,11 +35,14 @@ class MovingPeriodicResult:
         w = self.columns["w_down_receiver_m"]
         i = int(np.argmax(w))
         s = self.settings
+        lat = self.columns.get("lateral_receiver_m")
         return "\n".join([
             f"wrote {self.csv} and {self.meta}" + (f" and {self.plot}" if self.plot else ""),
             f"peak deflection {w[i] * 1e3:.4f} mm at t = {self.columns['time_s'][i]:.4f} s "
             f"(front load at {self.columns['load_position_m'][i]:.3f} m); "
-            f"peak |twist| {np.abs(self.columns['phi_receiver_rad']).max():.3e} rad",
+            f"peak |twist| {np.abs(self.columns['phi_receiver_rad']).max():.3e} rad"
+            + (f"; peak lateral head displacement {lat[np.argmax(np.abs(lat))] * 1e3:.4f} mm (outward +)"
+               if lat is not None else ""),
             f"window {s['window_s']:.3g} s, df {s['df_Hz']:.3g} Hz, f_max {s['f_max_Hz']:.4g} Hz, "
             f"spectral energy in the top 10 % of the band {s['spectral_energy_top10pct']:.1e}",
         ])
@@ -47,18 +54,22 @@ MAX_FREQUENCIES = 2_000_000
 
 
 def check_moving_load(case: dict, speed_m_per_s=None, load_N=None, receiver_m=None, train: bool = False,
-                      f_max_Hz=None) -> None:
+                      f_max_Hz=None, lateral_N=None) -> None:
     """Every input of :func:`run_moving_load` checked without computing the response (flags named
-    --speed, --load, --receiver, --f-max); ParameterError naming the first bad one."""
+    --speed, --load, --receiver, --f-max, --lateral-load); ParameterError naming the first bad one."""
     cases.check_keys(case)
     track = cases.check_track(case)
     if cases.track_kind(case) == "finite":
         from .moving_finite_job import check_moving_load_finite
 
-        if train or f_max_Hz is not None:
-            raise cases.ParameterError(f"{'--train' if train else '--f-max'} is invalid for a finite beam "
+        if train or f_max_Hz is not None or lateral_N is not None:
+            flag = "--train" if train else "--f-max" if f_max_Hz is not None else "--lateral-load"
+            raise cases.ParameterError(f"{flag} is invalid for a finite beam "
                                        f"([track] kind = 'finite'): a periodic track's option")
         return check_moving_load_finite(case, speed_m_per_s, load_N, receiver_m)
+    if lateral_N is not None:
+        cases.finite("--lateral-load", lateral_N)
+        cases.check_track3d(case)
     from curvedrail import moving
     from curvedrail.vehicle import VehicleModel
 
@@ -84,8 +95,9 @@ def check_moving_load(case: dict, speed_m_per_s=None, load_N=None, receiver_m=No
 
 
 def run_moving_load(case_name, out_csv: Path, plot: Path | None = None, speed_m_per_s=None, load_N=None,
-                    receiver_m=None, train: bool = False, f_max_Hz=None):
-    """Moving-load job for a periodic case (finite cases go to run_moving_load_finite)."""
+                    receiver_m=None, train: bool = False, f_max_Hz=None, lateral_N=None):
+    """Moving-load job for a periodic case (finite cases go to run_moving_load_finite). ``lateral_N``:
+    a lateral force per wheel at the head (N, outward), besides the vertical loads."""
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
     if cases.track_kind(case) == "finite":
         from .moving_finite_job import run_moving_load_finite
@@ -101,14 +113,30 @@ def run_moving_load(case_name, out_csv: Path, plot: Path | None = None, speed_m_
     if load_N is not None:
         P = np.full_like(P, float(load_N))
     loads = list(zip(model.wheel_offsets_m, P)) if train else [(0.0, float(P[0]))]
-    w = moving_load_response(track, V, x_r, loads, f_max=f_max_Hz)
-    phi = moving_load_response(track, V, x_r, loads, f_max=f_max_Hz, response="phi", duration=w.settings["window_s"])
-    cols = {"time_s": w.time_s, "load_position_m": w.load_position_m, "w_down_receiver_m": w.response,
-            "phi_receiver_rad": phi.response}
+    extra = {}
+    if lateral_N is None:
+        w = moving_load_response(track, V, x_r, loads, f_max=f_max_Hz)
+        phi = moving_load_response(track, V, x_r, loads, f_max=f_max_Hz, response="phi", duration=w.settings["window_s"])
+        cols = {"time_s": w.time_s, "load_position_m": w.load_position_m, "w_down_receiver_m": w.response,
+                "phi_receiver_rad": -phi.response}      # the twist under the downward loads (per upward: +)
+    else:
+        t3 = cases.track3d_from(case)
+        lat = [(o, float(lateral_N)) for o, _ in loads]
+        w = moving_load_response(t3, V, x_r, loads, f_max=f_max_Hz)      # its window covers the lateral decay too
+        kw = dict(f_max=f_max_Hz, duration=w.settings["window_s"], s0=w.settings["s0_m"])
+        cols = {"time_s": w.time_s, "load_position_m": w.load_position_m}
+        # downward vertical loads: the core's up-positive w and φ per upward force, with the sign
+        # of moving_load_response's "deflection in the load's direction"; lateral loads outward
+        cols["w_down_receiver_m"] = w.response - moving_load_response(t3, V, x_r, lat, load="lateral", **kw).response
+        cols["lateral_receiver_m"] = (moving_load_response(t3, V, x_r, lat, load="lateral", response="lateral", **kw).response
+                                      - moving_load_response(t3, V, x_r, loads, response="lateral", **kw).response)
+        cols["phi_receiver_rad"] = (moving_load_response(t3, V, x_r, lat, load="lateral", response="phi", **kw).response
+                                    - moving_load_response(t3, V, x_r, loads, response="phi", **kw).response)
+        extra = {"lateral_load_N": float(lateral_N), "model": "both planes (docs/physics-lateral.md)"}
     out = write_csv(Path(out_csv), cols)
     meta = write_metadata(out.with_suffix(".json"), case,
                           {"job": "moving_load", "speed_m_per_s": V, "receiver_m": x_r,
-                           "loads_offset_m_N": [(float(a), float(b)) for a, b in loads], **w.settings})
+                           "loads_offset_m_N": [(float(a), float(b)) for a, b in loads], **extra, **w.settings})
     png = _plot(plot, cols, f"{case.get('name')}: {len(loads)} load(s) at {V:.4g} m/s, receiver {x_r:g} m") if plot else None
     return MovingPeriodicResult(out, meta, png, cols, w.settings)
 
@@ -118,14 +146,16 @@ def _plot(path, cols, title):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(2, 2, figsize=(11, 6.5))
+    rows = [("w_down_receiver_m", 1e3, "deflection (mm, down)"), ("phi_receiver_rad", 1.0, "twist (rad)")]
+    if "lateral_receiver_m" in cols:
+        rows.insert(1, ("lateral_receiver_m", 1e3, "head lateral (mm, outward)"))
+    fig, ax = plt.subplots(len(rows), 2, figsize=(11, 3.25 * len(rows)))
     t, s = cols["time_s"], cols["load_position_m"]
     for j, (x, lab) in enumerate(((t, "time (s)"), (s, "front load position (m)"))):
-        ax[0, j].plot(x, cols["w_down_receiver_m"] * 1e3)
-        ax[0, j].set_ylabel("deflection (mm, down)")
-        ax[1, j].plot(x, cols["phi_receiver_rad"])
-        ax[1, j].set_ylabel("twist (rad)")
-        ax[1, j].set_xlabel(lab)
+        for i, (name, scale, ylab) in enumerate(rows):
+            ax[i, j].plot(x, cols[name] * scale)
+            ax[i, j].set_ylabel(ylab)
+        ax[-1, j].set_xlabel(lab)
         for a in ax[:, j]:
             a.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)

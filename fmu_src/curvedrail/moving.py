@@ -37,22 +37,15 @@ def _van_loan_integral(A: np.ndarray, beta: np.ndarray, dS: np.ndarray, x: float
     return expm_fast(M * x)[:, :n, n]
 
 
-def moving_load_spectrum(pt: PeriodicTrack, x_r: float, speed: float, Omega: float = 0.0,
-                         s0: float = 0.0, response: str = "w", load: str = "force") -> np.ndarray:
-    """û(x_r, ω) at the PeriodicTrack's frequencies for a unit load e^{iΩt} starting at s0.
-
-    Units: m/N per (rad/s) (response 'w') or rad/N per (rad/s) ('phi'); unit upward force (or
-    torque) with w up, so that the same number is the downward deflection per downward load.
-    """
-    V = v.positive("speed_m_per_s", speed)
-    Omega = v.finite("Omega_rad_per_s", Omega)
-    lay, d = pt.layout, pt.track.spacing
+def _cell_sum(pt, d: float, dS: np.ndarray, row: np.ndarray, x_r: float, V: float, Omega: float,
+              s0: float) -> np.ndarray:
+    """û(x_r, ω) (module docstring) on a Bloch decomposition ``pt`` (PeriodicTrack or
+    PeriodicTrack3D: A, _W, lam_R/L, V_R/L, _E1, _local in scaled states) of bay d (m), for the
+    scaled unit-load jump dS (n,) and the scaled response row (n,)."""
     beta = (pt.omega - Omega) / V
-    F, T = (1.0, 0.0) if load == "force" else (0.0, 1.0)
-    dS = load_jump(lay, F, T, pt.D)
     n_r, x_loc = pt._local(x_r)
     Winv = np.linalg.inv(pt._W)
-    h = lay.half
+    h = pt.layout.half
     Jd = Winv @ _van_loan_integral(pt.A, beta, dS, d)[..., None]
     Jx = Winv @ _van_loan_integral(pt.A, beta, dS, x_loc)[..., None] if x_loc > 0 else np.zeros_like(Jd)
     Ia_d, Ib_d = Jd[:, :h, 0], Jd[:, h:, 0]
@@ -62,11 +55,45 @@ def moving_load_spectrum(pt: PeriodicTrack, x_r: float, speed: float, Omega: flo
     pL = 1.0 / (pt.lam_L * ph)
     ampR = pR / (1.0 - pR) * Ia_d + Ia_x
     ampL = pL / (1.0 - pL) * Ib_d + (Ib_d - Ib_x)
-    row = pt._E1(x_loc)[:, getattr(lay, response), :] * pt.D[getattr(lay, response)]
-    GR = np.einsum("fi,fir->fr", row, pt.V_R)
-    GL = np.einsum("fi,fir->fr", row, pt.V_L)
+    r = np.einsum("i,fij->fj", row, pt._E1(x_loc))
+    GR = np.einsum("fi,fir->fr", r, pt.V_R)
+    GL = np.einsum("fi,fir->fr", r, pt.V_L)
     u = np.sum(GR * ampR, axis=-1) + np.sum(GL * ampL, axis=-1)
     return u * np.exp(1j * beta * (s0 - n_r * d)) / V
+
+
+def moving_load_spectrum(pt: PeriodicTrack, x_r: float, speed: float, Omega: float = 0.0,
+                         s0: float = 0.0, response: str = "w", load: str = "force") -> np.ndarray:
+    """û(x_r, ω) at the PeriodicTrack's frequencies for a unit load e^{iΩt} starting at s0.
+
+    Units: m/N per (rad/s) (response 'w') or rad/N per (rad/s) ('phi'); unit upward force (or
+    torque) with w up, so that the same number is the downward deflection per downward load.
+    """
+    V = v.positive("speed_m_per_s", speed)
+    Omega = v.finite("Omega_rad_per_s", Omega)
+    lay = pt.layout
+    F, T = (1.0, 0.0) if load == "force" else (0.0, 1.0)
+    row = np.zeros(lay.n)
+    row[getattr(lay, response)] = pt.D[getattr(lay, response)]
+    return _cell_sum(pt, pt.track.spacing, load_jump(lay, F, T, pt.D), row, x_r, V, Omega, s0)
+
+
+def moving_load_spectrum3d(pt, x_r: float, speed: float, Omega: float = 0.0, s0: float = 0.0,
+                           response: str = "w", load: str = "force") -> np.ndarray:
+    """:func:`moving_load_spectrum` on the track with both planes (a periodic3d.PeriodicTrack3D):
+    load 'force' (vertical, up), 'lateral' (at the top of the head, outward) or 'torque';
+    response any of field3d.RESPONSES3D ('w' up, 'lateral' the head's outward displacement v + z_h φ,
+    'phi', ...). Each response is the work conjugate of the load of the same name (docs/physics-lateral.md §5)."""
+    from .field3d import LOADS3D, RESPONSES3D, response_row
+
+    V = v.positive("speed_m_per_s", speed)
+    Omega = v.finite("Omega_rad_per_s", Omega)
+    if load not in LOADS3D:
+        raise v.ParameterError(f"load = {load!r} is invalid: must be one of {LOADS3D}")
+    if response not in RESPONSES3D:
+        raise v.ParameterError(f"response = {response!r} is invalid: must be one of {RESPONSES3D}")
+    row = response_row(pt.layout, pt.track3d.section, response) * pt.D
+    return _cell_sum(pt, pt.track3d.track.spacing, pt._jumps((load,))[:, 0], row, x_r, V, Omega, s0)
 
 
 def free_rail_moving_load_spectrum(rail, x_r: float, speed: float, f: np.ndarray, Omega: float = 0.0,
@@ -99,13 +126,20 @@ class MovingLoadResult:
     settings: dict = field(default_factory=dict)
 
 
-def _decay_length(track: Track, f_low: float, tol: float = 1e-6, response: str = "w") -> float:
-    """Distance (m) beyond which the low-frequency transfer receptance (of ``response`` to a
-    vertical force) falls below tol × its largest value."""
-    d = track.spacing
-    pt = PeriodicTrack(track, [f_low])
+def _decay_length(track, f_low: float, tol: float = 1e-6, response: str = "w", load: str = "force") -> float:
+    """Distance (m) beyond which the low-frequency transfer receptance (of ``response`` to
+    ``load``; a vertical force by default) falls below tol × its largest value. ``track``: a
+    Track or a lateral.Track3D."""
+    from .lateral import Track3D
+
+    if isinstance(track, Track3D):
+        from .periodic3d import PeriodicTrack3D
+
+        pt, d = PeriodicTrack3D(track, [f_low]), track.track.spacing
+    else:
+        pt, d = PeriodicTrack(track, [f_low]), track.spacing
     n = np.arange(0, 2001, 5)
-    H = np.abs(pt.receptance(n * d, 0.0, "force", response)[0])
+    H = np.abs(pt.receptance(n * d, 0.0, load, response)[0])
     below = np.flatnonzero((H < tol * H.max()) & (np.arange(len(n)) > np.argmax(H)))
     return float((n[below[0]] if below.size else n[-1]) * d)
 
@@ -124,10 +158,10 @@ def spread_over_patch(loads, patch_m: float, nodes: int = 48) -> list:
     return [(o + b - x, a * wj) for o, a in loads for x, wj in zip(xi, w)]
 
 
-def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0.0, 1.0),),
+def moving_load_response(track, speed: float, x_r: float = 0.0, loads=((0.0, 1.0),),
                          Omega: float = 0.0, f_max: float | None = None, duration: float | None = None,
                          response: str = "w", tol: float = 1e-6, s0: float | None = None,
-                         f_tail: float | None = None) -> MovingLoadResult:
+                         f_tail: float | None = None, load: str = "force") -> MovingLoadResult:
     """Response at x_r to loads moving at ``speed`` (m/s), as a time history.
 
     ``loads``: (offset behind the first load in m, amplitude in N, positive down) pairs, e.g. a
@@ -138,21 +172,33 @@ def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0
     of 50 V/d and 200 Hz, at most 5 kHz) and the spectral content in the top 10 % of the band
     (an estimate of the truncation error).
 
-    ``f_tail`` (Hz, > f_max; response 'w'): the spectrum above f_max up to f_tail is the free
+    ``track``: a Track (out of plane: response 'w' or 'phi', vertical loads) or a lateral.Track3D
+    (both planes: ``load`` 'force', 'lateral' or 'torque', any response of field3d.RESPONSES3D;
+    moving_load_spectrum3d). The amplitudes are of that load (N, or N·m), positive down for a
+    vertical force as above, outward at the head for a lateral force.
+
+    ``f_tail`` (Hz, > f_max; response 'w' to vertical loads): the spectrum above f_max up to f_tail is the free
     rail's shear waves in closed form (:func:`free_rail_moving_load_spectrum`; the periodic-track
     solution meets it in the mean within 0.3 % from 1 to 10 kHz and loses accuracy above about
     12 kHz), and the samples, still 1/(2 f_max) apart, are those of the response with that content:
     what a sampled record of the rail holds, images of the shear kink's flat acceleration spectrum
     included (docs/kinks.md). f_tail is raised to a whole multiple of f_max (as used).
     """
+    from .lateral import Track3D
+
     V = v.positive("speed_m_per_s", speed)
-    d = track.spacing
+    three_d = isinstance(track, Track3D)
+    if not three_d and load != "force":
+        raise v.ParameterError(f"load = {load!r} is invalid for the out-of-plane track: a lateral or torque load "
+                               f"needs a lateral.Track3D")
+    base = track.track if three_d else track
+    d = base.spacing
     offs = np.array([v.finite("load offset_m", o) for o, _ in loads])
     amps = np.array([v.finite("load amplitude_N", a) for _, a in loads])
     if f_max is None:
         f_max = min(5000.0, max(50.0 * V / d, 200.0))
     f_max = v.positive("f_max_Hz", f_max)
-    L_dec = _decay_length(track, 0.5, tol, response)
+    L_dec = _decay_length(track, 0.5, tol, response, load)
     if duration is None:
         duration = 1.5 * (2.0 * L_dec + offs.max() - min(offs.min(), 0.0)) / V
     T = v.positive("duration_s", duration)
@@ -161,30 +207,38 @@ def moving_load_response(track: Track, speed: float, x_r: float = 0.0, loads=((0
     N = 2 * nf
     f = np.arange(nf + 1) * df
     f[0] = 1e-4 * df  # the DC bin: the spectrum is smooth at 0
-    pt = PeriodicTrack(track, f)
+    if three_d:
+        from .periodic3d import PeriodicTrack3D
+
+        pt = PeriodicTrack3D(track, f)
+    else:
+        pt = PeriodicTrack(track, f)
+    spectrum = moving_load_spectrum3d if three_d else moving_load_spectrum
     a_mid = 0.5 * (offs.max() + offs.min())
     if s0 is None:
         s0 = x_r - 0.5 * T * V + a_mid   # the middle of the train passes x_r at T/2
     s0 = v.finite("s0_m", s0)
     spec = np.zeros(nf + 1, dtype=complex)
     for sign in ((1.0,) if Omega == 0.0 else (1.0, -1.0)):
-        U = moving_load_spectrum(pt, x_r, V, sign * Omega, s0, response)
+        U = spectrum(pt, x_r, V, sign * Omega, s0, response, load)
         beta = (pt.omega - sign * Omega) / V
         spec += U * np.sum(amps[None, :] * np.exp(-1j * beta[:, None] * offs[None, :]), axis=1)
     if Omega != 0.0:
         spec *= 0.5
-    top = np.sum(np.abs(spec[int(0.9 * nf):]) ** 2) / np.sum(np.abs(spec) ** 2)
+    total = np.sum(np.abs(spec) ** 2)
+    top = np.sum(np.abs(spec[int(0.9 * nf):]) ** 2) / total if total > 0.0 else 0.0     # 0: zero loads
     q = 1
     if f_tail is not None:
-        if response != "w":
-            raise ValueError(f"f_tail: the shear-wave tail is the vertical displacement's; response is {response!r}")
+        if response != "w" or load != "force":
+            raise v.ParameterError(f"f_tail = {f_tail}: the shear-wave tail is the vertical displacement's under "
+                                   f"vertical loads; response is {response!r}, load {load!r}")
         q = int(math.ceil(v.positive("f_tail_Hz", f_tail) / (nf * df) - 1e-9))
         if q < 2:
-            raise ValueError(f"f_tail_Hz = {f_tail}: must exceed f_max = {nf * df} Hz")
+            raise v.ParameterError(f"f_tail_Hz = {f_tail} is invalid: must exceed f_max = {nf * df} Hz")
         f_hi = np.arange(nf + 1, q * nf + 1) * df
         tail = np.zeros(len(f_hi), dtype=complex)
         for sign in ((1.0,) if Omega == 0.0 else (1.0, -1.0)):
-            U = free_rail_moving_load_spectrum(track.rail, x_r, V, f_hi, sign * Omega, s0)
+            U = free_rail_moving_load_spectrum(base.rail, x_r, V, f_hi, sign * Omega, s0)
             beta = 2.0 * np.pi * f_hi / V - sign * Omega / V
             for o, a in zip(offs, amps):                  # load by load: (frequencies × loads) is large
                 tail += a * U * np.exp(-1j * beta * o)
