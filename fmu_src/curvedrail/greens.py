@@ -91,7 +91,8 @@ class GreensTable:
 
 def _row_vectors(pt: PeriodicTrack, M: int, dx: float, phi: float, which: str, weights=None):
     """Rows c·e^{A~ x} V at x_loc = j δx + φ, j = 0..M-1: shape (nf, M, h). ``weights``: the
-    unscaled state components c to combine (default: w alone).
+    unscaled state components c to combine, by name (a dict) or as the row itself (an array of
+    the layout's length; default: w alone).
 
     Blocked: E(b δx) V for b < B by marching, then r_{kB} = e_wᵀ E(kB δx + φ) by marching in
     steps of B δx, so that only O(√M) batched products are needed. No chaining beyond one bay.
@@ -112,6 +113,8 @@ def _row_vectors(pt: PeriodicTrack, M: int, dx: float, phi: float, which: str, w
     c = np.zeros(n)
     if weights is None:
         c[lay.w] = 1.0
+    elif isinstance(weights, np.ndarray):
+        c[:] = weights
     else:
         for name, value in weights.items():
             c[getattr(lay, name)] = value
@@ -155,7 +158,7 @@ def default_f_max(track: Track, dt: float, response: str = "contact") -> float:
 def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float, tol: float = 1e-4,
                    memory_s: float = 0.25, n_xi: int = 16, f_max: float | None = None,
                    chunk: int = 256, offsets=None, response: str = "contact", shear_tail: bool = True,
-                   support_window_s: float = SUPPORT_WINDOW_S) -> GreensTable:
+                   support_window_s: float = SUPPORT_WINDOW_S, track3d=None, kinds=None) -> GreensTable:
     """Moving Green's function table for wheels at ``wheel_positions`` (m, at t = 0) moving at
     ``speed`` (m/s) with time step close to ``dt_target`` (s). See the module docstring.
 
@@ -179,6 +182,16 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     force's own part), where that form holds (:func:`shear_tail_applies`). Without it the
     quadrature leaves out a first-order error in δt (−0.17 % of the static deflection under a
     wheel at δt = 1e-4 s on the metro track, −0.08 % with it; see docs/kinks.md).
+
+    Both planes (issue 18): with ``track3d`` (a lateral.Track3D whose ``track`` is ``track``) the
+    kernels come from the rail in both planes (periodic3d), and ``kinds`` gives each entry of
+    wheel_positions a channel: 'vertical' (as above: a downward force at the offset y in, the
+    contact point's downward displacement out) or 'lateral' (an outward force at the top of the
+    head in, the head's outward displacement out). A wheel with both is two entries at the same
+    position. Memory truncation and pruning are relative to √(S_i S_j), S the largest self-kernel
+    sum of the receiver's and of the source's kind. The shear-wave tail is added to the
+    vertical–vertical kernels only: the lateral beam's second branch cuts on at
+    √(k_y G A/(ρ I_lat))/2π = 13.9 kHz for CHN60, above the quadrature.
     """
     if response not in ("contact", "phi"):
         raise v.ParameterError(f"response = {response!r} is invalid: must be 'contact' or 'phi'")
@@ -190,6 +203,16 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     y = np.zeros(len(s0)) if offsets is None else v.finite_array("wheel_offsets_m", offsets)
     if len(y) != len(s0):
         raise v.ParameterError(f"wheel_offsets_m has {len(y)} values: must have one per wheel ({len(s0)})")
+    kinds = ["vertical"] * len(s0) if kinds is None else [str(k) for k in kinds]
+    if len(kinds) != len(s0) or not set(kinds) <= {"vertical", "lateral"}:
+        raise v.ParameterError(f"kinds = {kinds!r} is invalid: must be 'vertical' or 'lateral', one per wheel ({len(s0)})")
+    if track3d is None and "lateral" in kinds:
+        raise v.ParameterError("kinds: a 'lateral' channel needs the rail in both planes (track3d)")
+    if track3d is not None:
+        if track3d.track != track:
+            raise v.ParameterError("track3d.track is invalid: must be the track given")
+        if response != "contact":
+            raise v.ParameterError(f"response = {response!r} is invalid with track3d: must be 'contact'")
     if not track.support.causal:
         raise v.ParameterError("track.support = non-causal (hysteretic) element is invalid for time-domain "
                                "Green's functions: use a Kelvin or Zener pad")
@@ -205,14 +228,14 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     phi = np.clip(s0 - ell * dx, 0.0, None)
     phi[phi < 1e-12 * dx] = 0.0
     # pair classes (Δℓ, φ_j, φ_i); candidate pairs within a distance bound
-    L_cut = _prune_length(track, tol) + V * memory_s
+    L_cut = _prune_length(track if track3d is None else track3d, tol) + V * memory_s
     nwh = len(s0)
     keys, pair_class = {}, -np.ones((nwh, nwh), dtype=int)
     for i in range(nwh):
         for j in range(nwh):
             if abs(s0[i] - s0[j]) <= L_cut or (s0[i] < s0[j] and s0[j] - s0[i] <= L_cut + V * memory_s):
                 key = (int(ell[i] - ell[j]), round(float(phi[j]), 12), round(float(phi[i]), 12),
-                       round(float(y[j]), 12), round(float(y[i]), 12))
+                       round(float(y[j]), 12), round(float(y[i]), 12), kinds[j], kinds[i])
                 pair_class[i, j] = keys.setdefault(key, len(keys))
     classes = list(keys)
     q_xi = np.unique(np.round(np.arange(n_xi) * M / n_xi).astype(int)) if n_xi < M else np.arange(M)
@@ -225,12 +248,14 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     # the load's cell), its cell n and local index j, and the wave branch (right of the load or not).
     # The load sits at the middle of its step (second-order in δt for a moving load).
     plan = []
-    rows_keys = sorted({(ph_i, y_i) for (_, _, ph_i, _, y_i) in classes})
+    rows_keys = sorted({(ph_i, (y_i, k_i)) for (_, _, ph_i, _, y_i, _, k_i) in classes})
+    lay, sec = _channel_layout(track, track3d)
 
-    def weights(y_i):
-        return {"phi": 1.0} if response == "phi" else {"w": 1.0, "phi": y_i}
+    def weights(channel):
+        y_i, k_i = channel
+        return _channel_row(lay, sec, k_i, y_i, response)
 
-    for c, (dl, ph_j, ph_i, y_j, y_i) in enumerate(classes):
+    for c, (dl, ph_j, ph_i, y_j, y_i, k_j, k_i) in enumerate(classes):
         for p, q in enumerate(q_xi):
             xi = q * dx + ph_j + 0.5 * dx
             shift = int(xi // d)                       # the load may sit in the next cell
@@ -239,10 +264,10 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
             n_cell = np.floor_divide(g, M)
             x_rel = (dl + m + 1) * dx + ph_i - ph_j - 0.5 * dx
             right = x_rel >= 0.0
-            plan.append((c, p, y_j, (ph_i, y_i), xi, g - n_cell * M, n_cell, right))
+            plan.append((c, p, (y_j, k_j), (ph_i, (y_i, k_i)), xi, g - n_cell * M, n_cell, right))
     for start in range(0, nw, chunk):
         fc = f[start:start + chunk]
-        pt = PeriodicTrack(track, fc)
+        pt = PeriodicTrack(track, fc) if track3d is None else _periodic3d(track3d, fc)
         w = pt.omega
         dw = 2.0 * np.pi * df
         Z = (np.exp(1j * w * dt) - 1.0) / (1j * w) * dw / np.pi
@@ -258,7 +283,7 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
         where = {key: [] for key in P}
         for (c, p, y_j, rk, xi, jloc, n_cell, right) in plan:
             if (xi, y_j) not in amp_cache:
-                amp_cache[(xi, y_j)] = pt.amplitudes(xi, 1.0, y_j)
+                amp_cache[(xi, y_j)] = _channel_amplitudes(pt, sec, xi, *y_j)
             a_R, a_L = amp_cache[(xi, y_j)]
             q = q_xi[p]
             for which, sel, lam, amp in (("R", right, pt.lam_R, a_R), ("L", ~right, pt.lam_L, a_L)):
@@ -285,8 +310,13 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
                 out -= Pi[r] @ Yi[:, r, :]
             for k, (c, p, msel, jl) in enumerate(where[key]):
                 H[c, p, msel] += out[jl, k]
-    if response == "contact" and shear_tail and shear_tail_applies(track, nw * df, dt):
-        H += _wheel_shear_tail(track.rail, classes, dx, dt, n_mem, 2.0 * np.pi * nw * df)[:, None, :]
+    vv = np.array([k_j == "vertical" and k_i == "vertical" for (*_, k_j, k_i) in classes])
+    if response == "contact" and shear_tail and shear_tail_applies(track, nw * df, dt) and vv.any():
+        H[vv] += _wheel_shear_tail(track.rail, [c for c, keep in zip(classes, vv) if keep], dx, dt, n_mem,
+                                   2.0 * np.pi * nw * df)[:, None, :]
+    # a vertical channel is computed per upward force with w up (the same number as per downward
+    # force, down); between kinds that number changes sign: the other channel is outward both ways
+    H[np.array([k_j != k_i for (*_, k_j, k_i) in classes], dtype=bool)] *= -1.0
     # sign: the core's force is upward and w up; a downward force gives a downward deflection:
     # the same number, so K is "m of downward deflection per N of downward force". The twist of
     # a downward force is minus that of the upward unit force.
@@ -295,9 +325,59 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     info = {"M": M, "dx_m": dx, "dt_s": dt, "df_Hz": df, "f_max_Hz": float(f[-1] + 0.5 * df),
             "n_frequencies": nw, "n_xi": len(q_xi), "n_xi_uniform": int(min(n_xi, M)), "support_window_steps": w_sup,
             "tol": tol}
-    K, pair_class, info = _truncate_and_prune(H, pair_class, tol, info)
+    if track3d is not None:
+        info["kinds"] = list(kinds)
+    K, pair_class, info = _truncate_and_prune(H, pair_class, tol, info, [(k_j, k_i) for (*_, k_j, k_i) in classes])
     K = _interpolate_xi(K, q_xi, M)
     return GreensTable(M, dx, dt, V, s0, K, pair_class, ell, info)
+
+
+def _periodic3d(track3d, f):
+    from .periodic3d import PeriodicTrack3D
+
+    return PeriodicTrack3D(track3d, f)
+
+
+def _channel_layout(track: Track, track3d):
+    """(state layout, lateral section or None) of the out-of-plane or the 3D model."""
+    if track3d is None:
+        from .field import layout_for
+
+        return layout_for(track.rail), None
+    from .field3d import layout3d_for
+
+    return layout3d_for(track.rail), track3d.section
+
+
+def _channel_row(lay, sec, kind: str, y: float, response: str = "contact") -> np.ndarray:
+    """The unscaled response row of a channel: vertical w + y φ (up; 'phi': φ alone), lateral
+    v + z_h φ (the head, outward)."""
+    c = np.zeros(lay.n)
+    if kind == "lateral":
+        from .field3d import response_row
+
+        return response_row(lay, sec, "lateral")
+    if response == "phi":
+        c[lay.phi] = 1.0
+    else:
+        c[lay.w], c[lay.phi] = 1.0, y
+    return c
+
+
+def _channel_amplitudes(pt, sec, xi: float, y: float, kind: str):
+    """Wave amplitudes (a, b), each (nf, h), of a channel's unit load at ξ: vertical, an upward
+    force with the torque y (the downward force at offset y, negated); lateral, outward at the head."""
+    lay = pt.layout
+    if kind == "lateral":
+        from .field3d import load_jump3d
+
+        dS = load_jump3d(lay, sec, "lateral")
+    else:
+        dS = np.zeros(lay.n, dtype=complex)
+        dS[lay.Q], dS[lay.Mx] = -1.0, -y
+    _, xl = pt._local(xi)
+    c = np.linalg.solve(pt._E1(xl) @ pt._W, np.broadcast_to(dS / pt.D, (len(pt.omega), lay.n))[..., None])[..., 0]
+    return c[:, :lay.half], c[:, lay.half:]
 
 
 def _shear_wave_tail(rail, r, dt: float, n_mem: int, w_top: float, n_gauss: int = 16) -> np.ndarray:
@@ -447,7 +527,7 @@ def _wheel_shear_tail(rail, classes, dx: float, dt: float, n_mem: int, w_top: fl
     is the near field the shear waves have spread over within the step, a tent (δt − |x|/c)/Z about
     the load (Z, c of :func:`_shear_wave_tail`) whose top follows the load; that tent is moved by δx/2."""
     m = np.arange(n_mem)
-    x = np.array([(dl + m + 1) * dx + ph_i - ph_j - 0.5 * dx for (dl, ph_j, ph_i, _, _) in classes]).reshape(-1, n_mem)
+    x = np.array([(dl + m + 1) * dx + ph_i - ph_j - 0.5 * dx for (dl, ph_j, ph_i, *_) in classes]).reshape(-1, n_mem)
     out = _shear_wave_tail(rail, x, dt, n_mem, w_top)
     c, Z = shear_wave_constants(rail)
 
@@ -457,34 +537,48 @@ def _wheel_shear_tail(rail, classes, dx: float, dt: float, n_mem: int, w_top: fl
     return out
 
 
-def _prune_length(track: Track, tol: float) -> float:
-    """Distance beyond which the static transfer receptance is below tol × the point receptance."""
-    d = track.spacing
-    pt = PeriodicTrack(track, [0.5])
+def _prune_length(track, tol: float) -> float:
+    """Distance beyond which the static transfer receptance is below tol × the point receptance
+    (a lateral.Track3D: the longer of the vertical and the lateral one)."""
+    from .lateral import Track3D
+
+    if isinstance(track, Track3D):
+        pt, d, pairs = _periodic3d(track, [0.5]), track.track.spacing, (("force", "w"), ("lateral", "lateral"))
+    else:
+        pt, d, pairs = PeriodicTrack(track, [0.5]), track.spacing, (("force", "w"),)
     n = np.arange(0, 801)
-    Hs = np.abs(pt.receptance(n * d, 0.0)[0])
-    below = np.flatnonzero(Hs < tol * Hs[0])
-    return float((n[below[0]] if below.size else n[-1]) * d)
+    out = 0.0
+    for load, resp in pairs:
+        Hs = np.abs(pt.receptance(n * d, 0.0, load, resp)[0])
+        below = np.flatnonzero(Hs < tol * Hs[0])
+        out = max(out, float((n[below[0]] if below.size else n[-1]) * d))
+    return out
 
 
-def _truncate_and_prune(H, pair_class, tol, info):
+def _truncate_and_prune(H, pair_class, tol, info, kinds=None):
     """Memory truncation and pruning by the quasi-static deflection the kernels add up to.
 
     Memory: the smallest N with |Σ_{m≥N} h[m]| ≤ tol · |Σ_m h[m]| for every kernel (the error of a
     constant force). Pruning: a class whose |Σ h| is below tol times the largest (the self-kernel)
     is dropped. Reported as well: the largest |h| beyond the memory relative to the peak (the
     slowly decaying ringing near the pinned–pinned frequency of a point-supported rail).
+    ``kinds`` ((source, receiver) kind per class): each class relative to √(S_j S_i), S the largest
+    sum of a self-kernel (same kinds) of that kind (compute_greens' two planes).
     """
     total = np.abs(H.sum(axis=-1))                             # (classes, n_xi)
     ref = total.max()
-    keep = total.max(axis=1) >= tol * ref
+    scale = np.full(len(total), ref)
+    if kinds is not None and len({k for pair in kinds for k in pair}) > 1:
+        S = {k: max(t for t, (kj, ki) in zip(total.max(axis=1), kinds) if kj == ki == k) for k in {kk for pair in kinds for kk in pair}}
+        scale = np.array([math.sqrt(S[kj] * S[ki]) for kj, ki in kinds])
+    keep = total.max(axis=1) >= tol * scale
     newidx = -np.ones(len(keep), dtype=int)
     newidx[keep] = np.arange(keep.sum())
     pair_class = np.where(pair_class >= 0, newidx[np.maximum(pair_class, 0)], -1)
-    dropped = total.max(axis=1)[~keep]
-    H, total = H[keep], total[keep]
+    dropped = (total.max(axis=1) / scale * ref)[~keep]
+    H, total, scale = H[keep], total[keep], scale[keep]
     tail = np.abs(np.cumsum(H[..., ::-1], axis=-1)[..., ::-1])  # |Σ_{m' ≥ m} h|
-    ok = np.all(tail <= tol * ref, axis=(0, 1))
+    ok = np.all(tail <= tol * scale[:, None, None], axis=(0, 1))
     # first N from which the criterion holds for all later N too
     bad = np.flatnonzero(~ok)
     n_keep = int(bad[-1] + 1) if bad.size else 1
@@ -493,7 +587,7 @@ def _truncate_and_prune(H, pair_class, tol, info):
     info.update({
         "memory_steps": n_keep,
         "memory_s": n_keep * info["dt_s"],
-        "memory_tail_rel": float(tail[..., n_keep].max() / ref) if n_keep < H.shape[-1] else float("nan"),
+        "memory_tail_rel": float((tail[..., n_keep] / scale[:, None]).max()) if n_keep < H.shape[-1] else float("nan"),
         "memory_capped": n_keep >= H.shape[-1],
         "ringing_beyond_memory_rel": float(np.abs(H[..., n_keep:]).max() / peak) if n_keep < H.shape[-1] else 0.0,
         "pairs_kept": int((pair_class >= 0).sum()),
@@ -611,17 +705,30 @@ def _matrix_pencil(y: np.ndarray, n_poles: int) -> np.ndarray:
     return z[np.abs(z) < 1.0]
 
 
-def _fit_tails(K: np.ndarray, m1: int, n_poles: int, n_signals: int = 8):
+def _fit_tails(K: np.ndarray, m1: int, n_poles: int, n_signals: int = 8, groups=None):
     """Shared poles z and coefficients α (rows of K flattened, P) of K[..., m1:] ≈ Re Σ α z^(m − m1).
 
     Poles from ``n_signals`` kernels spread over the strongest quarter of the tails (each scaled to
     unit peak; poles that decay by more than 1e-6 over the first m1 lags are left out, since the
-    engine extends the exponentials back to lag 0), α by least squares per kernel. Returns z, α
+    engine extends the exponentials back to lag 0), α by least squares per kernel. ``groups`` (a
+    label per row): the signals shared out among the groups, each's from its own strongest
+    quarter (kernels of different kinds and sizes, compute_greens' two planes). Returns z, α
     and the fitted tails."""
     mem = K.shape[-1]
     tail = K[..., m1:].reshape(-1, mem - m1)
-    order = np.argsort(np.abs(tail).sum(axis=-1))[::-1]
-    pick = order[:: max(1, len(order) // (4 * n_signals))][:n_signals]
+    strength = np.abs(tail).sum(axis=-1)
+    if groups is None:
+        order = np.argsort(strength)[::-1]
+        pick = order[:: max(1, len(order) // (4 * n_signals))][:n_signals]
+    else:
+        labels = list(dict.fromkeys(groups))
+        per = max(1, n_signals // len(labels))
+        pick = []
+        for g in labels:
+            idx = np.flatnonzero(np.asarray(groups) == g)
+            order = idx[np.argsort(strength[idx])[::-1]]
+            pick += list(order[:: max(1, len(order) // (4 * per))][:per])
+        pick = np.array(pick)
     rep = tail[pick] / np.abs(tail[pick]).max(axis=1, keepdims=True)
     z = _matrix_pencil(rep, n_poles)
     z = z[np.abs(z) ** m1 >= 1e-6]      # extended back to lag 0 (β = α z^−m1): no fast poles
@@ -633,24 +740,35 @@ def _fit_tails(K: np.ndarray, m1: int, n_poles: int, n_signals: int = 8):
 
 
 def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_poles: int = 16,
-                    max_fit_error: float = 2e-3):
+                    max_fit_error: float = 2e-3, groups=None):
     """Kernels K[..., m] (m < mem) as an exact first part and damped exponentials (see
     :class:`ExpTailConvolution`). Returns ``fine`` (exact lags), poles z (P), the rows of
     [r (fine) | β (2P reals) | −β z^mem (2P reals)] per kernel (flattened leading axes, plus a zero
     row at the end) and the fit report. ``fine`` = mem and P = 0 (the plain convolution) if no
-    candidate of ``fine_s`` (s) fits within ``max_fit_error`` of the peak kernel."""
+    candidate of ``fine_s`` (s) fits within ``max_fit_error`` of the peak kernel. ``groups`` (a
+    label per class, K's first axis): kernels of different kinds (compute_greens' two planes),
+    each group's error relative to its own peak, and the poles drawn from every group."""
     mem = K.shape[-1]
     rows = K.reshape(-1, mem)
+    row_groups = None if groups is None else np.repeat(np.asarray(groups, dtype=object), rows.shape[0] // K.shape[0])
     fit = {"used": False}
     fine, z, beta = mem, np.zeros(0, dtype=complex), np.zeros((len(rows), 0), dtype=complex)
     for f_s in np.atleast_1d(fine_s):          # the shortest exact part whose tail fits
         m1 = max(8, int(round(f_s / dt)))
         if mem < m1 + 4 * n_poles:
             break
-        z_, alpha, tail, fitted = _fit_tails(rows, m1, n_poles)
+        z_, alpha, tail, fitted = _fit_tails(rows, m1, n_poles, groups=row_groups)
         beta_ = alpha * z_ ** (-m1)
-        err = float(np.abs(fitted - tail).max() / np.abs(K).max())
-        err_sum = float(np.abs((fitted - tail).sum(-1)).max() / np.abs(K.sum(-1)).max())
+        if row_groups is None:
+            err = float(np.abs(fitted - tail).max() / np.abs(K).max())
+            err_sum = float(np.abs((fitted - tail).sum(-1)).max() / np.abs(K.sum(-1)).max())
+        else:
+            err = err_sum = 0.0
+            for g in set(row_groups):
+                sel = row_groups == g
+                err = max(err, float(np.abs(fitted[sel] - tail[sel]).max() / np.abs(rows[sel]).max()))
+                err_sum = max(err_sum, float(np.abs((fitted[sel] - tail[sel]).sum(-1)).max()
+                                             / np.abs(rows[sel].sum(-1)).max()))
         growth = float(np.abs(beta_).max() / np.abs(K).max())      # cancellation in the residual
         fit = {"used": err <= max_fit_error and growth < 1e6, "fine_steps": m1, "poles": int(len(z_)),
                "max_error_rel": err, "sum_error_rel": err_sum}
@@ -669,6 +787,10 @@ def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_pole
 
 #: ExpTailConvolution's defaults: candidate exact parts (s), poles, largest fit error
 TAIL_FIT = ((0.008, 0.02, 0.05), 16, 2e-3)
+#: Poles for a table with both planes (compute_greens' kinds): four groups of kernels share them;
+#: with 16 the vertical deflection under a wheel came out 2.4e-4 low, with 24 4.9e-5 (the plain
+#: convolution 4.3e-5; metro track, 1e-4 s, tol 1e-4).
+TAIL_POLES_TWO_PLANES = 24
 
 
 def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float) -> Path:
@@ -676,6 +798,18 @@ def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float) -> P
     spec = json.dumps([[float(x) for x in np.atleast_1d(fine_s)], int(n_poles), float(max_fit_error)])
     p = Path(table_path)
     return p.with_name(f"{p.stem}.tail-{hashlib.sha256(spec.encode()).hexdigest()[:12]}.npz")
+
+
+def class_kinds(table: GreensTable):
+    """The (source, receiver) kinds of every kept class of a table with two planes
+    (compute_greens' ``kinds``), or None for a table of one kind."""
+    kinds = table.info.get("kinds")
+    if not kinds or len(set(kinds)) < 2:
+        return None
+    out = [None] * table.K.shape[0]
+    for i, j in zip(*np.nonzero(table.pair_class >= 0)):
+        out[table.pair_class[i, j]] = f"{kinds[j]}>{kinds[i]}"
+    return out
 
 
 def exp_tail_tables_cached(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int = TAIL_FIT[1],
@@ -688,7 +822,7 @@ def exp_tail_tables_cached(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int 
     if path is not None and path.exists():
         z = np.load(path)
         return int(z["fine"]), z["z"], z["hot"], json.loads(str(z["fit"]))
-    out = exp_tail_tables(table.K, table.dt, fine_s, n_poles, max_fit_error)
+    out = exp_tail_tables(table.K, table.dt, fine_s, n_poles, max_fit_error, class_kinds(table))
     if path is not None:
         tmp = path.with_name(path.stem + ".tmp.npz")
         try:
@@ -707,7 +841,8 @@ class ExpTailConvolution(Convolution):
     h[m] ≈ Re Σ_p α_p(class, q) z_p^{m − fine} with poles z_p shared by all kernels (matrix pencil
     on a few strong tails, least squares for the α; ``_fit_tails``). The fit error is reported in
     ``fit`` (largest pointwise error over the peak kernel value, and of the kernel sums over the
-    largest sum) and checked against :class:`Convolution` in tests/test_greens.py; if it exceeds
+    largest sum; per kind of kernel for a table with both planes, which gets
+    TAIL_POLES_TWO_PLANES poles by default) and checked against :class:`Convolution` in tests/test_greens.py; if it exceeds
     ``max_fit_error`` the tail is not used (plain convolution of the whole memory).
 
     Evaluation. The exponentials are extended back to lag 0, h[m] = r[m] + Re Σ_p β_p z_p^m with
@@ -720,9 +855,11 @@ class ExpTailConvolution(Convolution):
     batched product per step give the whole update.
     """
 
-    def __init__(self, table: GreensTable, initial_forces=None, fine_s=TAIL_FIT[0], n_poles: int = TAIL_FIT[1],
+    def __init__(self, table: GreensTable, initial_forces=None, fine_s=TAIL_FIT[0], n_poles: int | None = None,
                  max_fit_error: float = TAIL_FIT[2]):
         super().__init__(table)
+        if n_poles is None:
+            n_poles = TAIL_FIT[1] if class_kinds(table) is None else TAIL_POLES_TWO_PLANES
         K, mem, M = table.K, self.mem, table.M
         self.fine, z, self._hot, self.fit = exp_tail_tables_cached(table, fine_s, n_poles, max_fit_error)
         self._z = z
@@ -850,7 +987,7 @@ class ExpTailConvolution(Convolution):
 
 
 def table_key(track: Track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max=None,
-              offsets=None, response="contact", support_window_s=None) -> str:
+              offsets=None, response="contact", support_window_s=None, track3d=None, kinds=None) -> str:
     """Cache key: a hash of everything that determines the table."""
     spec = {"v": CACHE_VERSION, "track": repr(track), "speed": float(speed),
             "wheels": [round(float(x), 12) for x in np.atleast_1d(wheel_positions)],
@@ -860,6 +997,8 @@ def table_key(track: Track, speed, wheel_positions, dt_target, tol, memory_s, n_
     if offsets is not None and np.any(np.asarray(offsets) != 0.0) or response != "contact":
         spec["offsets"] = [round(float(x), 12) for x in np.atleast_1d(offsets if offsets is not None else 0.0)]
         spec["response"] = response
+    if track3d is not None:
+        spec["track3d"], spec["kinds"] = repr(track3d), list(kinds) if kinds is not None else None
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 
@@ -913,17 +1052,20 @@ def _from_cache(name: str, folders, compute, save, load):
 
 
 def greens_table(track: Track, speed, wheel_positions, dt_target, tol=1e-4, memory_s=0.25, n_xi=16,
-                 cache=True, f_max=None, offsets=None, response="contact", support_window_s=None) -> GreensTable:
+                 cache=True, f_max=None, offsets=None, response="contact", support_window_s=None,
+                 track3d=None, kinds=None) -> GreensTable:
     """The table from a cache folder if present (file named by :func:`table_key`), else computed
     and cached. ``cache``: True (the user cache), a folder, a list of folders, or False.
     ``f_max`` (Hz, default the Nyquist frequency of the step): upper limit of the frequency
     integral; above Nyquist it reduces the first-order truncation error (see compute_greens).
-    ``support_window_s`` (s, default :data:`SUPPORT_WINDOW_S`): see compute_greens."""
+    ``support_window_s`` (s, default :data:`SUPPORT_WINDOW_S`), ``track3d``, ``kinds``: see compute_greens."""
     sw = SUPPORT_WINDOW_S if support_window_s is None else float(support_window_s)
-    key = table_key(track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max, offsets, response, sw)
+    key = table_key(track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max, offsets, response, sw,
+                    track3d, kinds)
     return _from_cache(f"greens-{key}.npz", _cache_dirs(cache),
                        lambda: compute_greens(track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max,
-                                              offsets=offsets, response=response, support_window_s=sw),
+                                              offsets=offsets, response=response, support_window_s=sw,
+                                              track3d=track3d, kinds=kinds),
                        save_table, load_table)
 
 
