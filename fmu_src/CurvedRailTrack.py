@@ -4,7 +4,13 @@ Variables (wheels i = 1..N numbered from the front of the train; positions are a
   inputs      F[i]      contact force on the rail at wheel i (N, positive pressing the rail down)
   outputs     u[i], v[i]  rail displacement and velocity under wheel i (m, m/s, positive down; with
                           eccentric contact wheel.e[i] != 0 that of the contact point)
-              phi[i]    rail twist under wheel i (rad), when built with roll outputs
+              phi[i]    rail twist under wheel i (rad), when built with roll outputs (or lateral)
+  lateral     (built with lateral = true: the rail in both planes, docs/physics-lateral.md)
+              Fy[i] in  lateral force on the rail head at wheel i (N, positive towards the outside of
+                        the curve); uy[i] out: the head's lateral displacement under wheel i (m,
+                        outward); phi[i] out: the twist (rad, positive moving the head outward);
+                        parameters rail.lateral_shear_coef, rail.head_height, rail.foot_height,
+                        support.lateral_*, support.longitudinal_*, ballast.lateral_*
               u_free[i], C[i]  interface model of the next step: u[i] at its end = u_free[i] + C[i] F[i]
               u_free2[i], C2_lag1[i], C2[i]  the same two steps ahead (for a pipelined master)
               obs.u, obs.v, obs.a  at the fixed observation point (m, m/s, m/s2, positive down)
@@ -28,7 +34,8 @@ from pythonfmu.enums import Fmi2Initial
 
 import curvedrail.periodic
 from curvedrail._validate import ParameterError
-from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, metro_defaults, pack_rows
+from curvedrail.track_model import (LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults,
+                                   metro_defaults, pack_rows)
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrack.json"
@@ -41,7 +48,7 @@ class CurvedRailTrack(ModelSlave):
     author = "curvedrail contributors"
     description = "Flexible curved rail on periodic discrete supports (moving Green's functions): contact forces in, rail displacements out"
     version = "0.1.0"
-    STATE = ("_F", "_u", "_v", "_obs", "_u_free", "_C", "_h", "_phi", "_u_free2", "_C2_lag1", "_C2")
+    STATE = ("_F", "_u", "_v", "_obs", "_u_free", "_C", "_h", "_phi", "_u_free2", "_C2_lag1", "_C2", "_Fy", "_uy")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -49,9 +56,16 @@ class CurvedRailTrack(ModelSlave):
         if self.resources and (Path(self.resources) / CONFIG).exists():
             cfg = json.loads((Path(self.resources) / CONFIG).read_text())
         self.n = int(cfg.get("n_wheels", 4))
-        self.roll = bool(cfg.get("roll_outputs", False))
+        self.lateral = bool(cfg.get("lateral", False))
+        self.roll = bool(cfg.get("roll_outputs", False)) or self.lateral
         self.p = metro_defaults(self.n)
         self.p.update(cfg.get("parameters", {}))
+        self.p["lateral"] = int(self.lateral)          # the build's, not a parameter: it shapes the variables
+        if self.lateral:
+            for k, x in lateral_defaults(int(self.p["support.type"]) == 1).items():
+                self.p.setdefault(k, x)
+        self._Fy = [float(x) for x in cfg.get("static_lateral_forces", [0.0] * self.n)]
+        self._uy = [0.0] * self.n
         F0 = cfg.get("static_forces", [0.0] * self.n)
         self._F = [float(x) for x in F0]
         self._u = [0.0] * self.n
@@ -66,7 +80,7 @@ class CurvedRailTrack(ModelSlave):
         self.model = None
         self._cache_dirs = [Path(self.resources) / "greens"] if self.resources else []
         C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
-        for spec in RAIL_PARAMETERS:
+        for spec in RAIL_PARAMETERS + (LATERAL_PARAMETERS if self.lateral else ()):
             self._register_parameter(spec.name, spec.description, spec.integer)
         for i in range(1, self.n + 1):
             self._register_parameter(f"wheel.s0[{i}]", f"Position of wheel {i} at t = 0 (arc length)", False)
@@ -111,10 +125,22 @@ class CurvedRailTrack(ModelSlave):
                 self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
                                             initial=I.exact, description=desc.format(i=i + 1),
                                             getter=self._get_before(self._interface_ahead, lst, i)))
+        if self.lateral:
+            for i in range(self.n):
+                self.register_variable(Real(f"Fy[{i + 1}]", causality=C.input, variability=V.continuous,
+                                            description=f"Lateral force on the rail head at wheel {i + 1}, positive towards "
+                                                        f"the outside of the curve",
+                                            getter=self._get(self._Fy, i), setter=self._set(self._Fy, i)))
+            for i in range(self.n):
+                self.register_variable(Real(f"uy[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
+                                            description=f"Lateral displacement of the rail head under wheel {i + 1}, "
+                                                        f"positive towards the outside of the curve",
+                                            getter=self._get(self._uy, i)))
         if self.roll:
             for i in range(self.n):
                 self.register_variable(Real(f"phi[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                                            description=f"Rail twist (roll about the rail axis) under wheel {i + 1}",
+                                            description=f"Rail twist (roll about the rail axis) under wheel {i + 1}"
+                                                        + (", positive moving the head outward" if self.lateral else ""),
                                             getter=self._get(self._phi, i)))
         for k, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
@@ -298,6 +324,8 @@ class CurvedRailTrack(ModelSlave):
         self._obs[:] = m.observer.values()
         if self.roll:
             self._phi[:] = m.phi.tolist()
+        if self.lateral:
+            self._uy[:] = m.uy.tolist()
         # the last forces (of the last internal step): u_free, C computed when first read
         # (_interface); u_free2, C2_lag1, C2 (_interface_ahead) and u_free_sub, C_sub likewise
         F_last = self._F_sub[self.K_sub - 1::self.K_sub] if self._substeps else list(self._F)
@@ -351,6 +379,8 @@ class CurvedRailTrack(ModelSlave):
     def exit_initialization_mode(self):
         try:
             self.model = TrackUnderTrain(self.p, self.n, self._cache_dirs + [None], roll=self.roll)
+            if self.lateral:
+                self.model.set_lateral_forces(self._Fy)
             self.model.initialize(self._F)
         except ParameterError as exc:
             self.log_error(f"invalid parameter: {exc}")
@@ -373,6 +403,8 @@ class CurvedRailTrack(ModelSlave):
 
     def do_step(self, current_time, step_size):
         try:
+            if self.lateral:
+                self.model.set_lateral_forces(self._Fy)     # held over the step
             if self._substeps:
                 K = self._substeps
                 if self.model.substeps(step_size) != K:

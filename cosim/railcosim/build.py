@@ -226,10 +226,12 @@ def substep_units(per_substep: dict[str, str], per_pair: dict[str, str], n_wheel
     return out
 
 
-def rail_units(n_wheels: int, substeps: int = 0) -> dict[str, str]:
-    from curvedrail.track_model import RAIL_PARAMETERS
+def rail_units(n_wheels: int, substeps: int = 0, lateral: bool = False) -> dict[str, str]:
+    from curvedrail.track_model import LATERAL_PARAMETERS, RAIL_PARAMETERS
 
-    units = {p.name: p.unit for p in RAIL_PARAMETERS if not p.integer}
+    units = {p.name: p.unit for p in RAIL_PARAMETERS + (LATERAL_PARAMETERS if lateral else ()) if not p.integer}
+    if lateral:
+        units.update({f"{x}[{i}]": u for i in range(1, n_wheels + 1) for x, u in (("Fy", "N"), ("uy", "m"))})
     for i in range(1, n_wheels + 1):
         units.update({f"F[{i}]": "N", f"u[{i}]": "m", f"v[{i}]": "m/s", f"wheel.s0[{i}]": "m", f"wheel.e[{i}]": "m",
                       f"phi[{i}]": "rad",
@@ -260,10 +262,13 @@ def own_table_units(prefix: str, n_wheels: int, M: int, K: int) -> dict[str, str
 
 def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces=None,
                    ship_greens: bool = True, stop_time: float = 1.0, roll_outputs: bool | None = None,
-                   substeps: int = 0) -> Path:
+                   substeps: int = 0, lateral: bool = False, static_lateral_forces=None) -> Path:
     """CurvedRailTrack.fmu for ``n_wheels`` wheels with the given default parameters; with
     ``substeps`` K > 0 also the substep interface for communication steps of K internal steps
     (inputs F_sub[i,k], outputs u_sub, u_free_sub, C_sub, obs.*_sub; parameter coupling.substeps).
+    With ``lateral`` the rail in both planes: inputs Fy[i] (start values ``static_lateral_forces``),
+    outputs uy[i] and phi[i], the parameters of track_model.LATERAL_PARAMETERS (in ``parameters``,
+    e.g. from :func:`rail_parameters_from_case` of a case with ``[fmu] lateral = true``).
 
     With ``ship_greens`` the Green's function tables of these parameters are computed (or taken
     from the user cache) and shipped in resources/greens, so that initialising the FMU with its
@@ -273,14 +278,23 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
     if roll_outputs is None:   # the twist outputs come with eccentric contact
         roll_outputs = any(parameters.get(f"wheel.e[{i}]", 0.0) != 0.0 for i in range(1, n_wheels + 1))
     M = own_table_rows(parameters["track.spacing"], parameters["speed"], parameters["solver.dt"]) if substeps else 0
+    if lateral:
+        from curvedrail.track_model import lateral_defaults
+
+        parameters = {**lateral_defaults(int(parameters.get("support.type", 0)) == 1), **parameters}
     config = {"n_wheels": int(n_wheels), "parameters": parameters, "static_forces": static,
               "roll_outputs": bool(roll_outputs), "substeps": int(substeps), "own_table_rows": M}
+    if lateral:
+        config["lateral"] = True
+        config["static_lateral_forces"] = [float(x) for x in (static_lateral_forces if static_lateral_forces is not None
+                                                              else np.zeros(n_wheels))]
+        parameters = {**parameters, "lateral": 1}
     extra = {}
     with tempfile.TemporaryDirectory(prefix="greens_") as tmp:
         if ship_greens:
-            extra["greens"] = _greens_for(parameters, n_wheels, Path(tmp), roll_outputs)
+            extra["greens"] = _greens_for(parameters, n_wheels, Path(tmp), roll_outputs or lateral)
         dt = parameters["solver.dt"]
-        units = rail_units(n_wheels, substeps)
+        units = rail_units(n_wheels, substeps, lateral)
         units.update(own_table_units("own", n_wheels, M, substeps))
         return build_fmu("CurvedRailTrack", config, out_dir, units, True, extra,
                          {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt * max(1, substeps)})

@@ -211,8 +211,7 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     if track3d is not None:
         if track3d.track != track:
             raise v.ParameterError("track3d.track is invalid: must be the track given")
-        if response != "contact":
-            raise v.ParameterError(f"response = {response!r} is invalid with track3d: must be 'contact'")
+
     if not track.support.causal:
         raise v.ParameterError("track.support = non-causal (hysteretic) element is invalid for time-domain "
                                "Green's functions: use a Kelvin or Zener pad")
@@ -314,14 +313,13 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     if response == "contact" and shear_tail and shear_tail_applies(track, nw * df, dt) and vv.any():
         H[vv] += _wheel_shear_tail(track.rail, [c for c, keep in zip(classes, vv) if keep], dx, dt, n_mem,
                                    2.0 * np.pi * nw * df)[:, None, :]
-    # a vertical channel is computed per upward force with w up (the same number as per downward
-    # force, down); between kinds that number changes sign: the other channel is outward both ways
-    H[np.array([k_j != k_i for (*_, k_j, k_i) in classes], dtype=bool)] *= -1.0
-    # sign: the core's force is upward and w up; a downward force gives a downward deflection:
-    # the same number, so K is "m of downward deflection per N of downward force". The twist of
-    # a downward force is minus that of the upward unit force.
-    if response == "phi":
-        H = -H
+    # Signs: a vertical channel's load is computed as an upward force and its response as w up, a
+    # lateral channel's both outward, the twist as it is. Per downward force, down: the same number
+    # (K is "m of downward deflection per N of downward force"); so the kernel's sign is
+    # (−1 for a vertical source) × (−1 for a vertical receiver's w, +1 for lateral or the twist).
+    src = np.array([-1.0 if k_j == "vertical" else 1.0 for (*_, k_j, _) in classes])
+    rec = np.array([-1.0 if (k_i == "vertical" and response != "phi") else 1.0 for (*_, k_i) in classes])
+    H *= (src * rec)[:, None, None]
     info = {"M": M, "dx_m": dx, "dt_s": dt, "df_Hz": df, "f_max_Hz": float(f[-1] + 0.5 * df),
             "n_frequencies": nw, "n_xi": len(q_xi), "n_xi_uniform": int(min(n_xi, M)), "support_window_steps": w_sup,
             "tol": tol}
@@ -350,15 +348,15 @@ def _channel_layout(track: Track, track3d):
 
 
 def _channel_row(lay, sec, kind: str, y: float, response: str = "contact") -> np.ndarray:
-    """The unscaled response row of a channel: vertical w + y φ (up; 'phi': φ alone), lateral
-    v + z_h φ (the head, outward)."""
+    """The unscaled response row of a channel: vertical w + y φ (up), lateral v + z_h φ (the head,
+    outward); with response 'phi' the twist φ for either."""
     c = np.zeros(lay.n)
-    if kind == "lateral":
+    if response == "phi":
+        c[lay.phi] = 1.0
+    elif kind == "lateral":
         from .field3d import response_row
 
         return response_row(lay, sec, "lateral")
-    if response == "phi":
-        c[lay.phi] = 1.0
     else:
         c[lay.w], c[lay.phi] = 1.0, y
     return c
@@ -746,8 +744,10 @@ def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_pole
     [r (fine) | β (2P reals) | −β z^mem (2P reals)] per kernel (flattened leading axes, plus a zero
     row at the end) and the fit report. ``fine`` = mem and P = 0 (the plain convolution) if no
     candidate of ``fine_s`` (s) fits within ``max_fit_error`` of the peak kernel. ``groups`` (a
-    label per class, K's first axis): kernels of different kinds (compute_greens' two planes),
-    each group's error relative to its own peak, and the poles drawn from every group."""
+    label per class, K's first axis, "source>receiver" kinds): kernels of different kinds
+    (compute_greens' two planes), each group's error relative to √(P_j P_i), P the peak of the
+    self-kernels of its source's and of its receiver's kind (the truncation's scale), and the
+    poles drawn from every group."""
     mem = K.shape[-1]
     rows = K.reshape(-1, mem)
     row_groups = None if groups is None else np.repeat(np.asarray(groups, dtype=object), rows.shape[0] // K.shape[0])
@@ -762,13 +762,17 @@ def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_pole
         if row_groups is None:
             err = float(np.abs(fitted - tail).max() / np.abs(K).max())
             err_sum = float(np.abs((fitted - tail).sum(-1)).max() / np.abs(K.sum(-1)).max())
-        else:
+        else:                            # per group, relative to √(peak_jj peak_ii) of its kinds
+            peak = {g: np.abs(rows[row_groups == g]).max() for g in set(row_groups)}
+            psum = {g: np.abs(rows[row_groups == g].sum(-1)).max() for g in set(row_groups)}
             err = err_sum = 0.0
             for g in set(row_groups):
                 sel = row_groups == g
-                err = max(err, float(np.abs(fitted[sel] - tail[sel]).max() / np.abs(rows[sel]).max()))
-                err_sum = max(err_sum, float(np.abs((fitted[sel] - tail[sel]).sum(-1)).max()
-                                             / np.abs(rows[sel].sum(-1)).max()))
+                kj, ki = g.split(">")
+                ref = math.sqrt(peak[f"{kj}>{kj}"] * peak[f"{ki}>{ki}"])
+                ref_sum = math.sqrt(psum[f"{kj}>{kj}"] * psum[f"{ki}>{ki}"])
+                err = max(err, float(np.abs(fitted[sel] - tail[sel]).max() / ref))
+                err_sum = max(err_sum, float(np.abs((fitted[sel] - tail[sel]).sum(-1)).max() / ref_sum))
         growth = float(np.abs(beta_).max() / np.abs(K).max())      # cancellation in the residual
         fit = {"used": err <= max_fit_error and growth < 1e6, "fine_steps": m1, "poles": int(len(z_)),
                "max_error_rel": err, "sum_error_rel": err_sum}

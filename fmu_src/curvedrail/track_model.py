@@ -71,6 +71,48 @@ RAIL_PARAMETERS = (
 )
 
 
+#: The rail in both planes (built with ``lateral`` = 1; docs/physics-lateral.md): section heights
+#: and the fasteners' lateral and longitudinal elements.
+LATERAL_PARAMETERS = (
+    ParamSpec("rail.lateral_shear_coef", "1", "Lateral shear coefficient (k_y G A: the lateral shear stiffness)"),
+    ParamSpec("rail.head_height", "m", "Top of the rail head above the shear centre, where the lateral forces act"),
+    ParamSpec("rail.foot_height", "m", "Rail base from the shear centre (negative: below), where the fastener holds it"),
+    ParamSpec("support.lateral_k", "N/m", "Fastener's lateral stiffness at the rail base, per support"),
+    ParamSpec("support.lateral_c", "N.s/m", "Fastener's lateral damping at the rail base, per support"),
+    ParamSpec("support.longitudinal_k", "N/m", "Fastener's longitudinal stiffness at the rail base, per support"),
+    ParamSpec("support.longitudinal_c", "N.s/m", "Fastener's longitudinal damping at the rail base, per support"),
+    ParamSpec("ballast.lateral_k", "N/m", "Sleeper's lateral ballast stiffness per rail seat (double layer)"),
+    ParamSpec("ballast.lateral_c", "N.s/m", "Sleeper's lateral ballast damping per rail seat (double layer)"),
+)
+
+
+def lateral_defaults(double_layer: bool = False) -> dict:
+    """Defaults of LATERAL_PARAMETERS: CHN60's heights and the issue-18 fastener values (metro
+    direct fixation; the ballasted preset's for a double layer), curvedrail.lateral."""
+    from .lateral import BALLASTED_LATERAL, METRO_LATERAL, LateralSection
+
+    sec, sup = LateralSection(), BALLASTED_LATERAL if double_layer else METRO_LATERAL
+    ballast = BALLASTED_LATERAL.ballast
+    return {"rail.lateral_shear_coef": sec.shear_coef, "rail.head_height": sec.z_head, "rail.foot_height": sec.z_foot,
+            "support.lateral_k": sup.lateral.k, "support.lateral_c": sup.lateral.c,
+            "support.longitudinal_k": sup.longitudinal.k, "support.longitudinal_c": sup.longitudinal.c,
+            "ballast.lateral_k": ballast.k, "ballast.lateral_c": ballast.c}
+
+
+def track3d_from_parameters(p: dict):
+    """The rail in both planes (lateral.Track3D) described by the flat parameters: the Track of
+    :func:`track_from_parameters` and LATERAL_PARAMETERS (the centroid height is rail.e_sc)."""
+    from .lateral import LateralSection, LateralSupport, Track3D
+
+    track = track_from_parameters(p)
+    sec = LateralSection(p["rail.lateral_shear_coef"], p["rail.head_height"], p["rail.foot_height"], track.rail.e_sc)
+    ballast = (Kelvin(p["ballast.lateral_k"], p["ballast.lateral_c"], "ballast.lateral")
+               if isinstance(track.support, DoubleLayer) else None)
+    return Track3D(track, sec, LateralSupport(Kelvin(p["support.lateral_k"], p["support.lateral_c"], "support.lateral"),
+                                              Kelvin(p["support.longitudinal_k"], p["support.longitudinal_c"],
+                                                     "support.longitudinal"), ballast))
+
+
 def metro_defaults(n_wheels: int, wheel_positions=None) -> dict:
     """Default parameter values: the paper's metro track (R = 400 m, 50 km/h) under n wheels."""
     r = CHN60
@@ -181,10 +223,19 @@ class TrackUnderTrain:
 
     ``cache_dirs``: folders searched for precomputed Green's function tables (the first is also
     where new tables are written; a shipped FMU lists its resources folder first).
+
+    Both planes: with ``lateral`` = 1 in ``p`` (and LATERAL_PARAMETERS) the kernels come from the
+    rail in both planes, each wheel has a vertical and a lateral channel (greens.compute_greens'
+    kinds), the lateral forces Fy (N, outward at the top of the head; :meth:`set_lateral_forces`,
+    held until set again) act beside the vertical ones, ``uy`` is the head's lateral displacement
+    under each wheel (m, outward) and ``phi`` the twist there (rad, positive moving the head
+    outward). The interface models stay per wheel for the vertical forces (the lateral forces
+    held at their values); the observation point sees the vertical forces only.
     """
 
     def __init__(self, p: dict, n_wheels: int, cache_dirs=(), roll: bool = False):
         self.n = int(n_wheels)
+        self.lateral = bool(int(p.get("lateral", 0)))
         self.track = track_from_parameters(p)
         self.speed = v.positive("speed_m_per_s", p["speed"])
         self.s0 = wheel_positions_from(p, self.n)
@@ -199,10 +250,16 @@ class TrackUnderTrain:
             raise v.ParameterError(f"solver.n_xi = {n_xi!r} is invalid: must be >= 2")
         f_max = v.nonnegative("solver.f_max_Hz", p.get("solver.f_max", 0.0)) or None
         cache = [greens.cache_dir() if c is None else Path(c) for c in cache_dirs] if cache_dirs else True
-        self.table = greens.greens_table(self.track, self.speed, self.s0, dt, tol, mem, n_xi, cache=cache, f_max=f_max,
-                                         offsets=offsets)
-        self.roll_table = (greens.greens_table(self.track, self.speed, self.s0, dt, tol, mem, n_xi, cache=cache,
-                                               f_max=f_max, offsets=offsets, response="phi") if roll else None)
+        pos, kw = self.s0, {}
+        if self.lateral:
+            self.track3d = track3d_from_parameters(p)
+            pos, offsets = np.r_[self.s0, self.s0], np.r_[self.e, np.zeros(self.n)]
+            kw = {"track3d": self.track3d, "kinds": ["vertical"] * self.n + ["lateral"] * self.n}
+            roll = True
+        self.table = greens.greens_table(self.track, self.speed, pos, dt, tol, mem, n_xi, cache=cache, f_max=f_max,
+                                         offsets=offsets, **kw)
+        self.roll_table = (greens.greens_table(self.track, self.speed, pos, dt, tol, mem, n_xi, cache=cache,
+                                               f_max=f_max, offsets=offsets, response="phi", **kw) if roll else None)
         self.obs_table = greens.observation_table(self.track, self.x_obs, self.table.dt, tol, mem, cache=cache,
                                                   speed=self.speed)
         self.dt = self.table.dt
@@ -211,22 +268,48 @@ class TrackUnderTrain:
         self.conv = greens.ExpTailConvolution(self.table)
         self.roll_conv = greens.ExpTailConvolution(self.roll_table) if roll else None
         self.phi = np.zeros(self.n)
+        self.Fy = np.zeros(self.n)
+        self.uy = np.zeros(self.n)
         patch = v.in_range("obs.contact_patch_m", p.get("obs.contact_patch", 0.0), 0.0, 2.0 * self.obs_table.dr)
         self.observer = greens.Observer(self.obs_table, self.speed, self.s0, patch)
         self.u = np.zeros(self.n)
         self.v = np.zeros(self.n)
         self.time = 0.0
 
+    def set_lateral_forces(self, Fy):
+        """The lateral forces (N, outward at the top of the head) from now on, one per wheel."""
+        Fy = np.asarray(Fy, dtype=float)
+        if Fy.shape != (self.n,):
+            raise v.ParameterError(f"Fy has {Fy.size} values: must have one per wheel ({self.n})")
+        bad = ~np.isfinite(Fy)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise v.ParameterError(f"Fy[{i + 1}] = {float(Fy[i])!r} is invalid: must be a finite force in N")
+        self.Fy = Fy.copy()
+
+    def _full(self, F) -> np.ndarray:
+        """The convolution's forces: the vertical ones, then (both planes) the lateral ones."""
+        return np.concatenate([F, self.Fy]) if self.lateral else F
+
+    def _split(self, u):
+        """The convolution's output per channel: (vertical u, lateral uy) under the wheels."""
+        n = self.n
+        if self.lateral:
+            self.uy = u[n:].copy()
+            return u[:n].copy()
+        return u
+
     def initialize(self, F0):
-        """Start in the quasi-static state of the forces F0 (N) acting for the whole memory."""
+        """Start in the quasi-static state of the forces F0 (N) acting for the whole memory (and
+        of the lateral forces set before)."""
         F0 = self.check_forces(F0)
         self._free_after = None
-        self.conv.preload(F0)
+        self.conv.preload(self._full(F0))
         self.observer.preload(F0)
         if self.roll_conv is not None:
-            self.roll_conv.preload(F0)
-            self.phi = self.roll_conv.u.copy()
-        self.u = self.conv.u.copy()
+            self.roll_conv.preload(self._full(F0))
+            self.phi = self.roll_conv.u[:self.n].copy()
+        self.u = self._split(self.conv.u.copy())
         self.v = np.zeros(self.n)   # quasi-static start
         return self.u
 
@@ -257,13 +340,15 @@ class TrackUnderTrain:
         """Advance by h with the forces F (N) held constant; displacement under the wheels (m)."""
         F = self.check_forces(F)
         conv, observer, roll = self.conv, self.observer, self.roll_conv
+        Ff = self._full(F)
         for _ in range(self.substeps(h)):
             u_old = conv.u
-            self.u = conv.step(F)                 # a new array each step
+            u = conv.step(Ff)                     # a new array each step
             observer.step(F)
             if roll is not None:
-                self.phi = roll.step(F)
-        self.v = (self.u - u_old) / self.dt
+                self.phi = roll.step(Ff)[:self.n]
+        self.u = self._split(u)
+        self.v = (u - u_old)[:self.n] / self.dt
         self.time += h
         return self.u
 
@@ -276,27 +361,29 @@ class TrackUnderTrain:
         left out is the effect of the other wheels' force *changes* within one step.
         """
         n = self.substeps(h)
-        c = self.conv
+        c, nw = self.conv, self.n
         if n > c.fine:
-            return self.u.copy(), np.zeros(self.n)
+            return self.u.copy(), np.zeros(nw)
+        if F_last is None and self.lateral:
+            F_last = np.zeros(nw)
         if n == 1 and c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
-            u_free, C = np.empty(self.n), np.empty(self.n)
-            F = np.zeros(self.n) if F_last is None else np.asarray(F_last, dtype=float)
+            u_free, C = np.empty(c.n), np.empty(c.n)
+            F = np.zeros(c.n) if F_last is None else self._full(np.asarray(F_last, dtype=float))
             jit.interface_one_step(F, c._slot_src, c._rows[c.k % c.table.M], c.lag0, c._self_slot, c.buffer, c.head,
                                    c.Y, c.Y_out[c.k % c.mem], c._z, c._tail, u_free, C)
-            return u_free, C
+            return (u_free[:nw], C[:nw]) if self.lateral else (u_free, C)
         u_free = c.free_response(n)
         Cs = c.held_compliance(n)
         try:
             own = self._own_slot
         except AttributeError:
-            own = self._own_slot = (np.arange(self.n), c._self_slot)
+            own = self._own_slot = (np.arange(c.n), c._self_slot)
         C = Cs[own]
         if F_last is not None:
-            F_last = np.asarray(F_last, dtype=float)
+            F_last = self._full(np.asarray(F_last, dtype=float))
             Cs[own] = 0.0                       # the others' forces only (Cs is a fresh array)
             u_free += (Cs * F_last[c._slot_src]).sum(axis=1)
-        return u_free, C
+        return (u_free[:nw], C[:nw]) if self.lateral else (u_free, C)
 
     def interface_ahead(self, F_last) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Affine model of the step after next (steps of one internal step), for a master that runs
@@ -307,27 +394,27 @@ class TrackUnderTrain:
         forces over both steps taken equal to ``F_last``; C_lag1 (m/N): the lag-1 kernel of the
         wheel's own force; C2 (m/N): its lag-0 kernel over the step after next. Requires an exact
         part of at least 2 lags (always: at least 8)."""
-        c = self.conv
+        c, nw = self.conv, self.n
         k, M = c.k, c.table.M
-        F_last = np.asarray(F_last, dtype=float)
+        F_last = self._full(np.asarray(F_last, dtype=float))
         if c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
-            u, C_lag1, C2 = np.empty(self.n), np.empty(self.n), np.empty(self.n)
+            u, C_lag1, C2 = np.empty(c.n), np.empty(c.n), np.empty(c.n)
             jit.interface_two_steps(F_last, c._slot_src, c._rows[k % M], c._rows[(k + 1) % M], c.lags01, c._self_slot,
                                     c.buffer, c.head, c.Y, c.Y_out[k % c.mem], c.Y_out[(k + 1) % c.mem], c._z,
                                     c._tail, u, C_lag1, C2)
-            return u, C_lag1, C2
+            return u[:nw], C_lag1[:nw], C2[:nw]
         u = c.buffer[:, c.head + 1].copy()
         if c._tail:
             Y = (c.Y * c._z + c.Y_out[k % c.mem]) * c._z + c.Y_out[(k + 1) % c.mem]
             u += Y.real.sum(axis=1)
         K1 = c._Kfine[c._rows[k % M], 1]                 # (n, S): force over the next step, lag 1
         K0 = c.lag0[c._rows[(k + 1) % M]]               # force over the step after next, lag 0
-        own = (np.arange(self.n), c._self_slot)
+        own = (np.arange(c.n), c._self_slot)
         C_lag1, C2 = K1[own], K0[own]
         others = K1 + K0
         others[own] = 0.0
         u += (others * F_last[c._slot_src]).sum(axis=1)
-        return u, C_lag1, C2
+        return u[:nw], C_lag1[:nw], C2[:nw]
 
     def step_sequence(self, F_seq, fused: bool = True, wheel_major: bool = False) -> np.ndarray:
         """Advance by len(F_seq) internal steps, the forces F_seq[k] (N, shape (K, n)) held over
@@ -337,22 +424,30 @@ class TrackUnderTrain:
         ``wheel_major``: F_seq given as F_w[i, k] (n, K), the rail FMU's layout."""
         F_seq = np.asarray(F_seq, dtype=float)
         conv, observer, roll = self.conv, self.observer, self.roll_conv
-        if (fused and roll is None and conv.use_jit and observer.use_jit and math.isfinite(F_seq.sum())
-                and (jit := _jit.kernels("_jit_rail")) is not None):
-            return self._step_sequence_jit(jit, np.ascontiguousarray(F_seq if wheel_major else F_seq.T))
+        if (fused and (roll is None or self.lateral) and conv.use_jit and observer.use_jit
+                and math.isfinite(F_seq.sum()) and (jit := _jit.kernels("_jit_rail")) is not None):
+            F_w = F_seq if wheel_major else F_seq.T
+            if self.lateral:            # the lateral forces held; the twist stepped beside (one call a step)
+                F_w = np.concatenate([F_w, np.repeat(self.Fy[:, None], F_w.shape[1], axis=1)])
+                for F in F_w.T:
+                    phi = roll.step(np.ascontiguousarray(F))
+                self.phi = phi[:self.n]
+            return self._step_sequence_jit(jit, np.ascontiguousarray(F_w))
         if wheel_major:
             F_seq = F_seq.T
         u_seq, obs_seq = np.empty((len(F_seq), self.n)), np.empty((len(F_seq), 3))
         for k, F in enumerate(F_seq):
             F = self.check_forces(F)
+            Ff = self._full(F)
             u_old = conv.u
-            self.u = conv.step(F)
-            u_seq[k] = self.u
+            u = conv.step(Ff)
+            u_seq[k] = u[:self.n]
             observer.step(F)
             obs_seq[k] = observer.y
             if roll is not None:
-                self.phi = roll.step(F)
-        self.v = (self.u - u_old) / self.dt
+                self.phi = roll.step(Ff)[:self.n]
+        self.u = self._split(u)
+        self.v = (u - u_old)[:self.n] / self.dt
         self.time += len(F_seq) * self.dt
         self.obs_seq = obs_seq
         return u_seq
@@ -363,7 +458,7 @@ class TrackUnderTrain:
         contiguous."""
         c, o = self.conv, self.observer
         K = F_w.shape[1]
-        u_seq, obs_u, heads = np.empty((K, self.n)), np.empty(K), np.zeros(2, np.int64)
+        u_seq, obs_u, heads = np.empty((K, c.n)), np.empty(K), np.zeros(2, np.int64)
         u_prev = c.u
         jit.step_sequence(F_w, c._slot_src, c._rows, c.k, c._hot, c.fine, len(c._hot) - 1,
                           c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, o._x0_arr, o._order, o._dxdk, o.k,
@@ -371,7 +466,8 @@ class TrackUnderTrain:
                           o._bk)
         c.head, c.k = int(heads[0]), c.k + K
         o.head, o.k = int(heads[1]), o.k + K
-        c.u = self.u = u_seq[-1].copy()
+        c.u = u_seq[-1].copy()
+        self.u = self._split(c.u)
         # the observer's (u, v, a) after each step from its displacement history (Observer.values)
         hist = np.empty(K + 3)
         hist[:3] = o.hist[2], o.hist[1], o.hist[0]
@@ -383,9 +479,9 @@ class TrackUnderTrain:
         obs[:, 0] = u0
         obs[:, 1] = (u0 - u1) / dt
         obs[:, 2] = (u0 - 2.0 * u1 + u2) / dt ** 2
-        self.v = (self.u - (u_seq[-2] if K > 1 else u_prev)) / self.dt
+        self.v = (c.u - (u_seq[-2] if K > 1 else u_prev))[:self.n] / self.dt
         self.time += K * self.dt
-        return u_seq
+        return u_seq[:, :self.n] if self.lateral else u_seq
 
     def interface_substeps(self, steps: int, F_last) -> tuple[np.ndarray, np.ndarray]:
         """Affine model of the next ``steps`` internal steps under each wheel, exact for the
@@ -404,17 +500,18 @@ class TrackUnderTrain:
         if not 1 <= L <= c.fine:
             raise v.ParameterError(f"coupling.substeps = {L!r} is invalid: must be in [1, {c.fine}] "
                                    f"(the exact part of the rail's kernels)")
-        F_last = np.asarray(F_last, dtype=float)
+        F_last = self._full(np.asarray(F_last, dtype=float))
+        nw = self.n
         if c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
-            u_free, G = np.empty((L, self.n)), np.zeros((L, L, self.n))
+            u_free, G = np.empty((L, c.n)), np.zeros((L, L, c.n))
             jit.interface_substeps(F_last, c._slot_src, c._rows, k, c._Kfine, c._self_slot, c.buffer, c.head, c.Y,
                                    c.Y_out, c._z, c._tail, u_free, G)
-            return u_free, G
+            return (u_free[:, :nw].copy(), G[:, :, :nw].copy()) if self.lateral else (u_free, G)
         rows = c._rows[(k + np.arange(L)) % M]                          # (L, n, S): sources at step j
         lag = np.arange(L)[:, None] - np.arange(L)[None, :]             # [m, j] = m - j
         Kmj = c._Kfine[rows[None, :], np.maximum(lag, 0)[:, :, None, None]]   # (m, j, n, S)
         Kmj[lag < 0] = 0.0
-        own = np.arange(self.n), c._self_slot
+        own = np.arange(c.n), c._self_slot
         G = Kmj[:, :, own[0], own[1]]                                    # (m, j, n)
         Kmj[:, :, own[0], own[1]] = 0.0                                  # the others only
         u_free = c.buffer[:, c.head:c.head + L].T.copy()                 # exact part, (m, n)
@@ -424,7 +521,7 @@ class TrackUnderTrain:
                 Y = Y * c._z + c.Y_out[(k + m) % c.mem]
                 u_free[m] += Y.real.sum(axis=1)
         u_free += np.einsum("mjis,is->mi", Kmj, F_last[c._slot_src])
-        return u_free, G
+        return (u_free[:, :nw].copy(), G[:, :, :nw].copy()) if self.lateral else (u_free, G)
 
     def interface_after(self, F_seq, packed: bool = False):
         """For a master that runs the vehicle one communication step of K internal steps ahead:
@@ -434,14 +531,16 @@ class TrackUnderTrain:
         at F_seq[K − 1], without taking the steps. Requires 2 K <= the exact part (at least 8).
         ``packed``: F_seq given wheel by wheel (n, K), and u_free (n, K) and G packed by rows
         (n, K (K + 1) / 2: [i, m (m + 1) / 2 + j], j <= m), the rail FMU's list layouts."""
-        c = self.conv
+        c, nw = self.conv, self.n
         F_w = np.ascontiguousarray(F_seq if packed else np.asarray(F_seq, dtype=float).T, dtype=float)
         K = F_w.shape[1]
+        if self.lateral:                 # the lateral forces held over the K steps
+            F_w = np.ascontiguousarray(np.concatenate([F_w, np.repeat(self.Fy[:, None], K, axis=1)]))
         if not 1 <= 2 * K <= c.fine:
             raise v.ParameterError(f"coupling.substeps = {K!r} is invalid here: 2 K must be in [2, {c.fine}] "
                                    f"(the exact part of the rail's kernels)")
         if c.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
-            u_end, u_free, Cp = np.empty(self.n), np.empty((self.n, K)), np.empty((self.n, K * (K + 1) // 2))
+            u_end, u_free, Cp = np.empty(c.n), np.empty((c.n, K)), np.empty((c.n, K * (K + 1) // 2))
             pre = self._free_after
             if pre is not None and pre[0] == c.k and pre[1].shape[1] == 2 * K:     # see prepare_after
                 jit.interface_after_from(F_w, pre[1], c._slot_src, c._rows, c.k, self._first_lags(2 * K),
@@ -449,15 +548,17 @@ class TrackUnderTrain:
             else:
                 jit.interface_after(F_w, c._slot_src, c._rows, c.k, c._Kfine, c._self_slot, c.buffer, c.head, c.Y,
                                     c.Y_out, c._z, c._tail, u_end, u_free, Cp)
+            if self.lateral:
+                u_end, u_free, Cp = u_end[:nw].copy(), u_free[:nw].copy(), Cp[:nw].copy()
             return (u_end, u_free, Cp) if packed else (u_end, u_free.T.copy(), unpack_rows(Cp, K))
         state = c.get_state()                      # numpy: take the steps and go back
         for F in F_w.T:
             u_end = c.step(np.ascontiguousarray(F))
-        u_free, G = self.interface_substeps(K, F_w[:, -1])
+        u_free, G = self.interface_substeps(K, F_w[:nw, -1])
         c.set_state(state)
         if packed:
-            return u_end.copy(), u_free.T.copy(), pack_rows(G)
-        return u_end.copy(), u_free, G
+            return u_end[:nw].copy(), u_free.T.copy(), pack_rows(G)
+        return u_end[:nw].copy(), u_free, G
 
     def prepare_after(self, K: int):
         """Evaluate now the part of :meth:`interface_after` (K steps) that does not depend on the
@@ -466,7 +567,7 @@ class TrackUnderTrain:
         when the state changes)."""
         c = self.conv
         if c.use_jit and 1 <= 2 * K <= c.fine and (jit := _jit.kernels("_jit_rail")) is not None:
-            free = np.empty((self.n, 2 * K))
+            free = np.empty((c.n, 2 * K))
             jit.free_after(2 * K, c.k, c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, free)
             self._free_after = (c.k, free)
 
@@ -486,7 +587,7 @@ class TrackUnderTrain:
         (n, K (K + 1) / 2): [i, m (m + 1) / 2 + j] = G[m, j] for the wheel i, j <= m)."""
         c = self.conv
         ms, js = _tril(K)
-        own_rows = c._rows[(c.k + K + np.arange(K)) % c.table.M][:, np.arange(self.n), c._self_slot]   # (K, n)
+        own_rows = c._rows[(c.k + K + np.arange(K)) % c.table.M][:, np.arange(self.n), c._self_slot[:self.n]]   # (K, n)
         return c._Kfine[own_rows[js], (ms - js)[:, None]].T
 
     def own_kernel_table(self, K: int):
@@ -501,7 +602,7 @@ class TrackUnderTrain:
         c, M = self.conv, self.table.M
         if not 1 <= K <= c.fine:
             return None
-        own = c._rows[:, np.arange(self.n), c._self_slot]                 # (M, n): own row by step mod M
+        own = c._rows[:, np.arange(self.n), c._self_slot[:self.n]]        # (M, n): own row by step mod M
         cls, phase0 = np.divmod(own[0], M)
         if np.any(cls != cls[0]) or np.any(own != cls[0] * M + (phase0[None, :] + np.arange(M)[:, None]) % M):
             return None
@@ -515,7 +616,8 @@ class TrackUnderTrain:
     def get_state(self) -> dict:
         return {"conv": self.conv.get_state(), "obs": self.observer.get_state(), "u": self.u.copy(),
                 "v": self.v.copy(), "time": self.time, "phi": self.phi.copy(),
-                "roll": self.roll_conv.get_state() if self.roll_conv is not None else None}
+                "roll": self.roll_conv.get_state() if self.roll_conv is not None else None,
+                "Fy": self.Fy.copy(), "uy": self.uy.copy()}
 
     def set_state(self, s: dict):
         self._free_after = None
@@ -525,5 +627,8 @@ class TrackUnderTrain:
         self.v = np.array(s["v"], dtype=float, copy=True)
         self.time = float(s["time"])
         self.phi = np.array(s["phi"], dtype=float, copy=True)
+        if "Fy" in s:
+            self.Fy = np.array(s["Fy"], dtype=float, copy=True)
+            self.uy = np.array(s["uy"], dtype=float, copy=True)
         if self.roll_conv is not None:
             self.roll_conv.set_state(s["roll"])

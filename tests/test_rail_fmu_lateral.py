@@ -1,0 +1,155 @@
+"""The rail FMU in both planes (issue 18): CurvedRailTrack.fmu built with lateral = true (inputs
+Fy[i], outputs uy[i], phi[i]) through fmpy, and the engine it steps (TrackUnderTrain with
+``lateral`` = 1: a vertical and a lateral channel per wheel, greens.compute_greens' kinds).
+
+A small FMU (2 wheels 2.2 m apart, solver.dt = 5e-4 s, Green's functions shipped) and a temporary
+Green's cache. References: the frequency-domain moving-load solution in both planes (curvedrail.
+moving on the lateral.Track3D: the closed-form cell sum, no lattice, no kernels; tests/
+test_moving_lateral.py), TrackUnderTrain stepped directly (the FMU adds only plumbing), and the
+interface model's own definition (u at the end of the next step = u_free + C F). Known error of the
+engine at 5e-4 s: the kernels' frequency integral stops at the Nyquist frequency (1 kHz),
+-0.3..-0.45 % of the vertical deflection (tests/test_rail_fmu.py) and of the same order for the
+lateral; the truncation at solver.tol = 1e-3 adds at most 0.1 % per kernel.
+"""
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+pytest.importorskip("pythonfmu")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+
+from curvedrail.moving import moving_load_response  # noqa: E402
+from curvedrail.track_model import (TrackUnderTrain, lateral_defaults, metro_defaults,  # noqa: E402
+                                    track3d_from_parameters)
+
+N = 2
+S0 = [0.3, -1.9]
+DT = 5e-4
+F = np.array([70e3, 65e3])
+FY = np.array([10e3, -4e3])
+STEPS = 150                 # 2.08 m of travel: each wheel over three bays and more
+
+
+@pytest.fixture(scope="module")
+def params(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("CURVEDRAIL_CACHE", str(tmp_path_factory.mktemp("greens_lateral")))
+    p = metro_defaults(N, S0)
+    p.update(lateral_defaults())
+    p["solver.dt"] = DT
+    yield p
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def fmu(params, tmp_path_factory):
+    from railcosim.build import build_rail_fmu
+
+    out = tmp_path_factory.mktemp("fmu_lateral")
+    path = build_rail_fmu(params, N, out, static_forces=F, lateral=True, static_lateral_forces=FY)
+    return path, read_model_description(path), extract(path, unzipdir=str(out / "x"))
+
+
+def _engine(params):
+    tr = TrackUnderTrain({**params, "lateral": 1}, N)
+    tr.set_lateral_forces(FY)
+    tr.initialize(F)
+    out = [np.r_[tr.step(DT, F).copy(), tr.uy, tr.phi] for _ in range(STEPS)]
+    return tr, np.array(out)
+
+
+def _passing(t3, V, x, loads, load, resp):
+    """The response at x at the instant the loads (offset behind x's wheel, N) pass as they do:
+    the middle of moving_load_response's window is the instant the load at offset 0 passes x."""
+    m = max(abs(o) for o, _ in loads)
+    r = moving_load_response(t3, V, x, list(loads) + [(-m - 1.0, 0.0), (m + 1.0, 0.0)], load=load, response=resp,
+                             f_max=1000.0, duration=3.0)
+    i = len(r.time_s) // 2
+    assert abs(r.load_position_m[i] - x) < 1e-9
+    return r.response[i]
+
+
+def test_engine_in_both_planes_against_the_moving_load_solution(params):
+    # After STEPS steps, the vertical deflection, lateral head displacement and twist under each
+    # wheel against the moving-load solution for both wheels' constant vertical and lateral forces
+    # (signs: down per downward load, outward per outward load, the twist positive moving the head
+    # outward). Tolerance 1 % of the largest of each quantity over the wheels (the Nyquist
+    # truncation at 5e-4 s, see the module docstring; wheel 2's lateral force opposes wheel 1's,
+    # so its own uy is a difference; measured: at most 0.55 % for u, 0.22 % for uy, 0.27 % for φ).
+    tr, _ = _engine(params)
+    t3, V = track3d_from_parameters(params), params["speed"]
+    pos = np.array(S0) + V * STEPS * tr.dt
+    got, ref = [], []
+    for i in range(N):
+        x = pos[i]
+        vert = [(x - pj, Fj) for pj, Fj in zip(pos, F)]           # offsets behind the wheel at x
+        lat = [(x - pj, Fj) for pj, Fj in zip(pos, FY)]
+        uz = _passing(t3, V, x, vert, "force", "w") - _passing(t3, V, x, lat, "lateral", "w")
+        uy = _passing(t3, V, x, lat, "lateral", "lateral") - _passing(t3, V, x, vert, "force", "lateral")
+        ph = _passing(t3, V, x, lat, "lateral", "phi") - _passing(t3, V, x, vert, "force", "phi")
+        got.append((tr.u[i], tr.uy[i], tr.phi[i]))
+        ref.append((uz, uy, ph))
+    got, ref = np.array(got), np.array(ref)
+    err = np.abs(got - ref) / np.abs(ref).max(axis=0)
+    print("engine, reference (rows: wheels; u, uy, phi):", got, ref, "errors of the largest:", err, sep="\n")
+    assert err.max() < 1e-2
+
+
+def test_the_fmu_steps_the_engine_bit_for_bit_and_its_interface_holds(params, fmu):
+    # The FMU (fmpy) against TrackUnderTrain stepped directly with the same forces: u, uy, phi
+    # equal to the bit. The interface model with the lateral forces held: u after the next step
+    # = u_free + C F for the wheel's own force (the others' and the lateral forces as they were),
+    # to 1e-9 of u (rounding of sums of ~1e3 terms).
+    path, md, unzipped = fmu
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    names = [f"u[{i}]" for i in (1, 2)] + [f"uy[{i}]" for i in (1, 2)] + [f"phi[{i}]" for i in (1, 2)]
+    units = {v.name: v.unit for v in md.modelVariables}
+    assert units["Fy[1]"] == "N" and units["uy[2]"] == "m" and units["phi[1]"] == "rad"
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="rail3d")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setReal([vr[f"F[{i}]"] for i in (1, 2)], list(F))
+    s.setReal([vr[f"Fy[{i}]"] for i in (1, 2)], list(FY))
+    s.exitInitializationMode()
+    out = []
+    for k in range(STEPS):
+        s.setReal([vr[f"F[{i}]"] for i in (1, 2)], list(F))
+        if k == STEPS - 1:
+            u_free, C = (np.array(s.getReal([vr[f"{x}[{i}]"] for i in (1, 2)])) for x in ("u_free", "C"))
+        s.doStep(k * DT, DT)
+        out.append(s.getReal([vr[n] for n in names]))
+    s.terminate()
+    s.freeInstance()
+    _, ref = _engine(params)
+    assert np.array_equal(np.array(out), ref)
+    pred = u_free + C * F
+    assert np.abs(pred - ref[-1, :2]).max() < 1e-9 * np.abs(ref[-1, :2]).max()
+
+
+def test_a_nan_lateral_force_is_discard_and_named(fmu):
+    path, md, unzipped = fmu
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    from fmi_logger import Logger
+
+    log = Logger()
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="nan")
+    s.instantiate(callbacks=log.cb, loggingOn=True)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.setReal([vr["Fy[2]"]], [float("nan")])
+    from fmpy.fmi1 import FMICallException
+    status = 0
+    try:
+        s.doStep(0.0, DT)
+    except FMICallException as exc:
+        status = exc.status
+    assert status == 2 and "Fy[2]" in log.text(status=3)
+    s.setReal([vr["Fy[2]"]], [0.0])
+    s.doStep(0.0, DT)                         # usable again
+    s.terminate()
+    s.freeInstance()
