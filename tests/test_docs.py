@@ -183,10 +183,25 @@ def contact_fmus(tmp_path_factory):
         return build.build_contact_fmus(small_case(), out)
 
 
+#: The rail FMU's variables of the build in both planes ([fmu] lateral = true) only
+LATERAL_VARIABLES = ("Fy[]", "uy[]", "rail.lateral_shear_coef", "rail.head_height", "rail.foot_height",
+                     "support.lateral_k", "support.lateral_c", "support.longitudinal_k", "support.longitudinal_c",
+                     "ballast.lateral_k", "ballast.lateral_c")
+
+
 def test_rail_fmu_table_lists_every_variable(force_fmus):
-    # phi[i] exists only in builds with eccentric contact (wheel.e[i] != 0), as its row says
+    # phi[i] exists only in builds with eccentric contact (wheel.e[i] != 0) or in both planes, as
+    # its row says; the lateral rows only in the build in both planes (the next test)
     _check_table(ROOT / "docs" / "fmus.md", "## The rail FMU", force_fmus / "CurvedRailTrack.fmu",
-                 only_in_some_builds=("phi[]",))
+                 only_in_some_builds=("phi[]",) + LATERAL_VARIABLES)
+
+
+def test_rail_fmu_table_lists_every_variable_of_the_build_in_both_planes(tmp_path_factory):
+    pytest.importorskip("pythonfmu")
+    from fmu_builds import small_fmus
+
+    _check_table(ROOT / "docs" / "fmus.md", "## The rail FMU",
+                 small_fmus(tmp_path_factory, lateral=True) / "CurvedRailTrack.fmu")
 
 
 def test_vehicle_fmu_table_lists_every_variable(force_fmus):

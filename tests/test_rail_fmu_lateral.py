@@ -153,3 +153,43 @@ def test_a_nan_lateral_force_is_discard_and_named(fmu):
     s.doStep(0.0, DT)                         # usable again
     s.terminate()
     s.freeInstance()
+
+
+def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypatch):
+    # `[fmu] lateral = true` on the metro case (one car, 5e-4 s, 0.2 s, Gauss-Seidel): the
+    # master records uy[i] and phi[i]; the rail's Fy[i] start at the quasi-static curving forces
+    # Y_i = Q_i a_nc / g (a_nc = V²/R = 0.482 m/s² without cant, tests/test_curving.py), and the
+    # lateral head displacement under each wheel at the end equals the moving-load solution in
+    # both planes for those forces and the static vertical loads (their cross term) within 1 %
+    # of the largest (the Nyquist truncation at 5e-4 s, as test_engine_in_both_planes...; the
+    # vertical forces' dynamic part, 0.1 % of them, is left out of the reference).
+    from railcosim import cases
+    from railcosim.build import curving_forces, rail_parameters_from_case
+    from railcosim.simulate import run_simulation
+    from curvedrail.vehicle import VehicleModel
+
+    monkeypatch.setenv("CURVEDRAIL_CACHE", str(tmp_path / "greens"))
+    case = cases.load_case("metro_r400")
+    case["train"].update({"cars": "T", "front_position_m": -1.0})
+    case["simulation"].update({"dt_s": 5e-4, "duration_s": 0.2, "substeps": 0, "algorithm": "gauss-seidel"})
+    case["fmu"] = {"lateral": True}
+    res = run_simulation(case, tmp_path / "out", progress=False)
+    c, s = res.columns, res.summary
+    model = VehicleModel(cases.train_from(case))
+    P, offs = model.static_wheel_loads(), np.asarray(model.wheel_offsets_m)
+    Y = curving_forces(case, P)[0]
+    assert abs(s["curving"]["a_nc_m_per_s2"] - 0.482) < 1e-3 and np.allclose(s["curving"]["Y_N"], Y)
+    assert "lateral: quasi-static curving force 3.44 kN" in res.summary_text()
+    t3 = track3d_from_parameters(rail_parameters_from_case(case, -1.0 - offs))
+    V = case["train"]["speed_m_per_s"]
+    pos = -1.0 - offs + V * c["time_s"][-1]
+    got = np.array([c[f"uy_rail_{i + 1}_m"][-1] for i in range(len(P))])
+    ref = []
+    for x in pos:
+        lat = [(x - pj, Yj) for pj, Yj in zip(pos, Y)]
+        vert = [(x - pj, Pj) for pj, Pj in zip(pos, P)]
+        ref.append(_passing(t3, V, x, lat, "lateral", "lateral") - _passing(t3, V, x, vert, "force", "lateral"))
+    ref = np.array(ref)
+    err = np.abs(got - ref).max() / np.abs(ref).max()
+    print("uy under the wheels", got, "reference", ref, f"error {err:.1e} of the largest")
+    assert err < 1e-2 and got.min() > 0

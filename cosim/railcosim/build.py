@@ -449,6 +449,14 @@ def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
     e = float(tr.get("contact_offset_m", 0.0))     # eccentric contact, the same for every wheel
     for i in range(1, len(wheel_positions) + 1):
         p[f"wheel.e[{i}]"] = e
+    if lateral_of(case):                          # the rail in both planes: its section and fasteners
+        t3 = cases.track3d_from(case)
+        sec, ls = t3.section, t3.support
+        p.update({"rail.lateral_shear_coef": sec.shear_coef, "rail.head_height": sec.z_head,
+                  "rail.foot_height": sec.z_foot, "support.lateral_k": ls.lateral.k, "support.lateral_c": ls.lateral.c,
+                  "support.longitudinal_k": ls.longitudinal.k, "support.longitudinal_c": ls.longitudinal.c})
+        if ls.ballast is not None:
+            p.update({"ballast.lateral_k": ls.ballast.k, "ballast.lateral_c": ls.ballast.c})
     return p
 
 
@@ -527,6 +535,33 @@ def substeps_of(case: dict) -> int:
     if not (isinstance(K, int) and not isinstance(K, bool) and 0 <= K <= 16):
         raise cases.ParameterError(f"simulation.substeps = {K!r} is invalid: must be a whole number in [0, 16]")
     return K
+
+
+def lateral_of(case: dict) -> bool:
+    """``[fmu] lateral`` (default false): the rail FMU in both planes (inputs Fy[i], outputs uy[i],
+    phi[i]; docs/physics-lateral.md), its Fy[i] starting at the quasi-static curving forces
+    (curving_forces)."""
+    from . import cases
+
+    value = case.get("fmu", {}).get("lateral", False)
+    if not isinstance(value, bool):
+        raise cases.ParameterError(f"fmu.lateral = {value!r} is invalid: must be true or false")
+    return value
+
+
+def curving_forces(case: dict, static_loads):
+    """(Y_i in N, a_nc in m/s², cant deficiency in m): the quasi-static lateral force of each
+    wheel on the rail (curvedrail.curving: Y_i = Q_i a_nc/g, a_nc = V²/R − g h_t/s) from the
+    case's speed, radius, ``[track] cant_m`` (default 0) and ``rail_distance_m`` (default 1.5)."""
+    from curvedrail import curving
+    from . import cases
+
+    t = case.get("track", {})
+    R = cases.track_from(case).radius
+    V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
+    h, s = float(t.get("cant_m", 0.0)), float(t.get("rail_distance_m", 1.5))
+    return (curving.quasi_static_lateral_forces(static_loads, V, R, h, s), curving.non_compensated_acceleration(V, R, h, s),
+            curving.cant_deficiency(V, R, h, s))
 
 
 def master_variables_of(case: dict) -> bool:

@@ -107,7 +107,8 @@ CASE_KEYS: dict = {
               Key("rail_loss_frequency_Hz", NUMBER, core="rail.loss_frequency_Hz", limits=(1.0, 1e5)),
               Key("support", TABLE), Key("length_m", NUMBER, core="beam.length_m", limits=(None, 1e4)),
               Key("left", STRING, _end_conditions, core="beam.left"),
-              Key("right", STRING, _end_conditions, core="beam.right")),
+              Key("right", STRING, _end_conditions, core="beam.right"),
+              Key("cant_m", NUMBER, limits=(-0.3, 0.3)), Key("rail_distance_m", NUMBER, limits=(0.5, 2.5))),
     "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E_Pa", limits=(1e8, 1e13)), Key("nu", NUMBER, core="rail.nu"),
                    Key("rho_kg_per_m3", NUMBER, core="rail.rho_kg_per_m3", limits=(10.0, 1e5)),
                    Key("A_m2", NUMBER, core="rail.A_m2", limits=(1e-5, 50.0)),
@@ -152,7 +153,8 @@ CASE_KEYS: dict = {
     "coupling": (Key("vehicle_fmu", STRING), Key("mapping", TABLE), Key("form", STRING, _forms),
                  Key("step_s", NUMBER)),
     "coupling.mapping": _mapping_keys,
-    "fmu": (Key("master_variables", BOOL),),        # build-fmus: railcosim.build.master_variables_of
+    "fmu": (Key("master_variables", BOOL),          # build-fmus: railcosim.build.master_variables_of
+            Key("lateral", BOOL)),                  # the rail FMU in both planes: railcosim.build.lateral_of
     "moving_load": (Key("speed_m_per_s", NUMBER, core="speed_m_per_s"), Key("load_N", NUMBER, core="load_N"),
                     Key("receiver_m", NUMBER, core="receiver_m"), Key("load_frequency_Hz", NUMBER, core="load_frequency_Hz"),
                     Key("t_end_s", NUMBER, core="t_end_s"), Key("window_factor", NUMBER, core="window_factor"),
@@ -612,6 +614,12 @@ def check_fmu_inputs(case: dict) -> None:
         track_model.wheel_offsets_from(p, len(s0))
         v.finite("obs.s_m", p["obs.s"])
         v.in_range("obs.contact_patch_m", p["obs.contact_patch"], 0.0, p["track.spacing"] / 16.0)
+        if build.lateral_of(case):           # the rail in both planes: its section, fasteners, curving forces
+            if build.form_of(case) == "contact":
+                raise ParameterError("[fmu] lateral = true is invalid with [coupling] form = 'contact': the rail in "
+                                     "both planes is built in the force form only")
+            track_model.track3d_from_parameters(p)
+            build.curving_forces(case, model.static_wheel_loads())
         veh, n_cars = build.vehicle_parameters_from_case(case)
         file = veh.get("roughness.file", "")
         params = train_model.validate(veh)

@@ -24,12 +24,18 @@ def build_fmus(case_name, out_dir: Path, ship_greens: bool = True, forms=None) -
         model = VehicleModel(cases.train_from(case))
         s0 = model.wheel_positions(cases.front_position(case))
         params = build.rail_parameters_from_case(case, s0)
-        out["rail"] = build.build_rail_fmu(params, len(s0), out_dir, static_forces=model.static_wheel_loads(),
-                                           ship_greens=ship_greens,
-                                           substeps=build.substeps_of(case) if build.master_variables_of(case) else 0)
+        P = model.static_wheel_loads()
+        lateral = build.lateral_of(case)
+        out["rail"] = build.build_rail_fmu(params, len(s0), out_dir, static_forces=P, ship_greens=ship_greens,
+                                           substeps=build.substeps_of(case) if build.master_variables_of(case) else 0,
+                                           lateral=lateral,
+                                           static_lateral_forces=build.curving_forces(case, P)[0] if lateral else None)
         out["vehicle"] = build.build_vehicle_fmu(case, out_dir)
         out["ssp"] = ssp.write_ssp({"rail": out["rail"], "vehicle": out["vehicle"]}, Path(out_dir) / ssp.ARCHIVE, case)
     if "contact" in forms:
+        if build.lateral_of(case):
+            raise cases.ParameterError("[fmu] lateral = true is invalid with the contact form: the rail in both "
+                                       "planes is built in the force form only")
         pair = build.build_contact_fmus(case, out_dir, ship_greens=ship_greens)
         out["rail_contact"], out["vehicle_contact"] = pair["rail"], pair["vehicle"]
         out["ssp_contact"] = ssp.write_ssp(pair, Path(out_dir) / ssp.ARCHIVE_CONTACT, case)

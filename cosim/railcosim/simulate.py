@@ -51,6 +51,12 @@ class SimulationResult:
             f"contact force: peak {s['F_peak_N'] / 1e3:.2f} kN, min {s['F_min_N'] / 1e3:.2f} kN, "
             f"rms dynamic {s['F_dyn_rms_N'] / 1e3:.3f} kN; contact lost at {s['contact_lost_samples']} samples",
         ]
+        if "uy_max_m" in s:
+            c = s.get("curving", {})
+            lines.append(f"lateral: quasi-static curving force {c.get('Y_N', [float('nan')])[0] / 1e3:.2f} kN per wheel "
+                         f"(a_nc {c.get('a_nc_m_per_s2', float('nan')):.3f} m/s², cant deficiency "
+                         f"{c.get('cant_deficiency_m', float('nan')) * 1e3:.1f} mm); rail head under the wheels "
+                         f"{s['uy_max_m'] * 1e3:.3f} mm outward at most, twist {s['phi_max_rad']:.2e} rad")
         return "\n".join(lines)
 
 
@@ -60,7 +66,7 @@ def _stamp(case: dict, models=("CurvedRailTrack", "MetroTrain")) -> str:
 
     from . import build, results
 
-    keys = ("track", "train", "roughness", "observation", "simulation")
+    keys = ("track", "train", "roughness", "observation", "simulation", "fmu")
     h = hashlib.sha256(json.dumps({k: case.get(k) for k in keys}, sort_keys=True, default=str).encode())
     h.update(json.dumps(results.versions(), sort_keys=True).encode())
     sources = sorted(Path(curvedrail.__file__).parent.glob("*.py"))
@@ -390,6 +396,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                         init_order=["rail", "vehicle"], algorithm=algorithm, step=h, parameters=params)
     every = int(record_every or sim.get("record_every", 1))
     rec_vars = ([("rail", f"u[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
+                + [("rail", f"{q}[{i}]") for q in ("uy", "phi") for i in range(1, n + 1) if f"{q}[{i}]" in rail.vrs]
                 + [("rail", "obs.u"), ("rail", "obs.v"), ("rail", "obs.a")]
                 + [("vehicle", name) for name in vehicle.vrs if name.startswith(("car[", "contact_lost["))
                    and vehicle.variables[name].causality == "output" and vehicle.types[name] == "Real"])
@@ -412,6 +419,12 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     tick = time.perf_counter()
     cols = _columns(recorder.result())
     summary = summarize(cols, case, (dt_rail if K else h) * every)
+    if "uy_max_m" in summary:
+        from curvedrail.vehicle import VehicleModel
+
+        Y, a_nc, h_d = _build.curving_forces(case, VehicleModel(cases.train_from(case)).static_wheel_loads())
+        summary["curving"] = {"Y_N": Y.tolist(), "a_nc_m_per_s2": a_nc, "cant_deficiency_m": h_d,
+                              "model": "quasi-static, Y_i = Q_i a_nc / g (curvedrail.curving)"}
     if note:
         summary["algorithm_note"] = note
     summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
@@ -467,6 +480,10 @@ def _columns(raw: dict) -> dict:
             out[f"F_contact_{var[7:-1]}_N"] = v
         elif var.startswith("u["):
             out[f"u_rail_{var[2:-1]}_m"] = v
+        elif src == "rail" and var.startswith("uy["):               # the rail in both planes
+            out[f"uy_rail_{var[3:-1]}_m"] = v
+        elif src == "rail" and var.startswith("phi["):
+            out[f"phi_rail_{var[4:-1]}_rad"] = v
         elif var == "obs.u":
             out["obs_u_m"] = v
         elif var == "obs.v":
@@ -548,6 +565,10 @@ def summarize(cols: dict, case: dict, dt: float) -> dict:
     else:
         out.update({"F_peak_N": float("nan"), "F_min_N": float("nan"), "F_dyn_rms_N": float("nan"),
                     "contact_lost_samples": 0})
+    uy = [v for k, v in cols.items() if k.startswith("uy_rail_")]
+    if uy:                                        # the rail in both planes
+        out["uy_max_m"] = float(np.max(uy))
+        out["phi_max_rad"] = float(np.max([v for k, v in cols.items() if k.startswith("phi_rail_")]))
     return out
 
 
