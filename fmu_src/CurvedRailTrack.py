@@ -9,6 +9,7 @@ Variables (wheels i = 1..N numbered from the front of the train; positions are a
               Fy[i] in  lateral force on the rail head at wheel i (N, positive towards the outside of
                         the curve); uy[i] out: the head's lateral displacement under wheel i (m,
                         outward); phi[i] out: the twist (rad, positive moving the head outward);
+                        obs.uy, obs.vy, obs.ay (and obs.*y_sub[k]) out: the head's lateral motion at obs.s;
                         parameters rail.lateral_shear_coef, rail.head_height, rail.foot_height,
                         support.lateral_*, support.longitudinal_*, ballast.lateral_*
               u_free[i], C[i]  interface model of the next step: u[i] at its end = u_free[i] + C[i] F[i]
@@ -39,6 +40,7 @@ from curvedrail.track_model import (LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUn
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrack.json"
+LATERAL_OBS = (("obs.uy", "displacement"), ("obs.vy", "velocity"), ("obs.ay", "acceleration"))
 # No worker threads inside the FMU: it runs inside its host's interpreter through pythonfmu, and
 # Python threads started from there have coincided with crashed hosts.
 curvedrail.periodic.THREADS = 1
@@ -48,7 +50,8 @@ class CurvedRailTrack(ModelSlave):
     author = "curvedrail contributors"
     description = "Flexible curved rail on periodic discrete supports (moving Green's functions): contact forces in, rail displacements out"
     version = "0.1.0"
-    STATE = ("_F", "_u", "_v", "_obs", "_u_free", "_C", "_h", "_phi", "_u_free2", "_C2_lag1", "_C2", "_Fy", "_uy")
+    STATE = ("_F", "_u", "_v", "_obs", "_u_free", "_C", "_h", "_phi", "_u_free2", "_C2_lag1", "_C2", "_Fy", "_uy",
+             "_obs_lat")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -146,6 +149,13 @@ class CurvedRailTrack(ModelSlave):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=f"Rail vertical {what} at the observation point obs.s, positive down",
                                         getter=self._get(self._obs, k)))
+        self._obs_lat = [0.0, 0.0, 0.0]
+        if self.lateral:
+            for k, (name, what) in enumerate(LATERAL_OBS):
+                self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
+                                            description=f"Lateral {what} of the rail head at the observation point "
+                                                        f"obs.s, positive towards the outside of the curve",
+                                            getter=self._get(self._obs_lat, k)))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
         self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
 
@@ -218,6 +228,16 @@ class CurvedRailTrack(ModelSlave):
                                             initial=I.exact, description=f"Rail vertical {what} at the observation point "
                                                                          f"after internal step {k + 1} of the last step",
                                             getter=self._get(self._obs_sub, q * K + k)))
+        self._obs_lat_sub = [0.0] * (3 * K)
+        if self.lateral:
+            self.STATE = self.STATE + ("_obs_lat_sub",)
+            for q, (name, what) in enumerate(LATERAL_OBS):
+                for k in range(K):
+                    self.register_variable(Real(f"{name}_sub[{k + 1}]", causality=C.output, variability=V.continuous,
+                                                initial=I.exact, description=f"Lateral {what} of the rail head at the "
+                                                                             f"observation point after internal step "
+                                                                             f"{k + 1} of the last step, outward",
+                                                getter=self._get(self._obs_lat_sub, q * K + k)))
 
     def _register_packed(self, name, lst, hook, describe):
         """Outputs name[i,k,j] (j <= k, 1-based; m/N) read from lst packed wheel by wheel by rows
@@ -326,6 +346,7 @@ class CurvedRailTrack(ModelSlave):
             self._phi[:] = m.phi.tolist()
         if self.lateral:
             self._uy[:] = m.uy.tolist()
+            self._obs_lat[:] = m.obs_lateral.tolist()
         # the last forces (of the last internal step): u_free, C computed when first read
         # (_interface); u_free2, C2_lag1, C2 (_interface_ahead) and u_free_sub, C_sub likewise
         F_last = self._F_sub[self.K_sub - 1::self.K_sub] if self._substeps else list(self._F)
@@ -417,6 +438,8 @@ class CurvedRailTrack(ModelSlave):
                 u_seq = self.model.step_sequence(F_w, wheel_major=True)
                 self._u_sub[:] = u_seq.T.ravel().tolist()
                 self._obs_sub[:] = self.model.obs_seq.T.ravel().tolist()
+                if self.lateral:
+                    self._obs_lat_sub[:] = self.model.obs_lateral_seq.T.ravel().tolist()
                 if self._next_used:          # a master reads u_next, u_free_sub_next: their force-free
                     self.model.prepare_after(K)   # part now, so that reading them after setReal is quick
             else:

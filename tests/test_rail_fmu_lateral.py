@@ -180,6 +180,9 @@ def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypat
     Y = curving_forces(case, P)[0]
     assert abs(s["curving"]["a_nc_m_per_s2"] - 0.482) < 1e-3 and np.allclose(s["curving"]["Y_N"], Y)
     assert "lateral: quasi-static curving force 3.44 kN" in res.summary_text()
+    assert {"obs_uy_m", "obs_ay_m_per_s2"} <= set(c) and s["obs_uy_max_m"] > 0 and s["ay_rms_m_per_s2"] > 0
+    spectrum = (tmp_path / "out" / "spectrum.csv").read_text().splitlines()[0]
+    assert "level_lateral_dB" in spectrum
     t3 = track3d_from_parameters(rail_parameters_from_case(case, -1.0 - offs))
     V = case["train"]["speed_m_per_s"]
     pos = -1.0 - offs + V * c["time_s"][-1]
@@ -193,3 +196,36 @@ def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypat
     err = np.abs(got - ref).max() / np.abs(ref).max()
     print("uy under the wheels", got, "reference", ref, f"error {err:.1e} of the largest")
     assert err < 1e-2 and got.min() > 0
+
+
+def test_the_lateral_observation_point_against_the_moving_load_solution(params):
+    # The rail head's lateral displacement at the observation point (obs.uy: the lateral
+    # observers' kernels from the 3D Bloch waves, lateral and vertical loads) for one wheel with
+    # 70 kN down and 10 kN outward passing it, against the moving-load solution in both planes at
+    # the fixed receiver (the same samples, 5e-4 s apart). Within 1 % of its peak (the Nyquist
+    # truncation at 5e-4 s; measured 0.21 %). Its velocity and acceleration are the same backward
+    # differences as obs.v, obs.a.
+    p = {**params, "lateral": 1, "obs.s": 0.3125}
+    for i in (2,):
+        p.pop(f"wheel.s0[{i}]", None)
+    p["wheel.s0[1]"] = -6.0
+    tr = TrackUnderTrain(p, 1)
+    tr.set_lateral_forces([FY[0]])
+    tr.initialize([F[0]])
+    n = int(round(12.0 / tr.speed / tr.dt))
+    tr.step_sequence(np.tile([F[0]], (n, 1)))
+    got = tr.obs_lateral_seq
+    t = (np.arange(n) + 1) * tr.dt
+    t3 = track3d_from_parameters(p)
+    ref = 0.0
+    for load, A, sign in (("lateral", FY[0], 1.0), ("force", F[0], -1.0)):
+        r = moving_load_response(t3, tr.speed, 0.3125, [(0.0, A)], load=load, response="lateral", f_max=1000.0,
+                                 duration=4.0, s0=-6.0)
+        k = np.rint(t / (r.time_s[1] - r.time_s[0])).astype(int)
+        assert np.abs(r.time_s[k] - t).max() < 1e-9
+        ref = ref + sign * r.response[k]
+    err = np.abs(got[:, 0] - ref).max() / np.abs(ref).max()
+    print(f"obs.uy peak {got[:, 0].max():.4e} (reference {ref.max():.4e}), error {err:.1e} of the peak")
+    assert err < 1e-2
+    a = (got[2:, 0] - 2 * got[1:-1, 0] + got[:-2, 0]) / tr.dt**2   # round-off: 1e-18 m / dt² = 4e-12 m/s²
+    assert np.abs(got[2:, 2] - a).max() < 1e-9 * max(1.0, np.abs(a).max())

@@ -232,6 +232,9 @@ def rail_units(n_wheels: int, substeps: int = 0, lateral: bool = False) -> dict[
     units = {p.name: p.unit for p in RAIL_PARAMETERS + (LATERAL_PARAMETERS if lateral else ()) if not p.integer}
     if lateral:
         units.update({f"{x}[{i}]": u for i in range(1, n_wheels + 1) for x, u in (("Fy", "N"), ("uy", "m"))})
+        units.update({"obs.uy": "m", "obs.vy": "m/s", "obs.ay": "m/s2"})
+        for k in range(1, substeps + 1):
+            units.update({f"obs.uy_sub[{k}]": "m", f"obs.vy_sub[{k}]": "m/s", f"obs.ay_sub[{k}]": "m/s2"})
     for i in range(1, n_wheels + 1):
         units.update({f"F[{i}]": "N", f"u[{i}]": "m", f"v[{i}]": "m/s", f"wheel.s0[{i}]": "m", f"wheel.e[{i}]": "m",
                       f"phi[{i}]": "rad",

@@ -140,7 +140,49 @@ def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict,
         paths.append(out_dir / "contact_forces.png")
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
+    # 4. the rail in both planes: lateral motion at the observation point and under the first wheel
+    if "obs_ay_m_per_s2" in cols:
+        paths.append(_plot_lateral(plt, out_dir, cols, summary, bands, case))
     return paths
+
+
+def _plot_lateral(plt, out_dir: Path, cols: dict, summary: dict, bands, case: dict) -> Path:
+    """lateral.png: the rail head's lateral acceleration and displacement at the observation point
+    (and under wheel 1), and the acceleration's 1/3-octave bands over the pass-by."""
+    from .spectra import band_levels
+
+    t = cols["time_s"]
+    fig, ax = plt.subplots(3, 1, figsize=(10, 8.5))
+    ax[0].plot(*envelope(t, cols["obs_ay_m_per_s2"]), lw=0.6)
+    ax[0].set_ylabel("lateral acceleration (m/s²)")
+    ax[0].set_title(f"{case.get('name')}: lateral motion of the rail head at s = "
+                    f"{case.get('observation', {}).get('position_m', 0.0)} m (positive outward)", fontsize=10)
+    ax[1].plot(*envelope(t, cols["obs_uy_m"] * 1e3), lw=0.8, label="at the observation point")
+    if "uy_rail_1_m" in cols:
+        ax[1].plot(*envelope(t, cols["uy_rail_1_m"] * 1e3), lw=0.8, label="under wheel 1")
+    ax[1].legend(fontsize=8)
+    ax[1].set_ylabel("lateral displacement (mm)")
+    ax[1].set_xlabel("time (s)")
+    if bands is not None and "passby_window_s" in summary:
+        dt = float(t[1] - t[0])
+        lat = band_levels(cols["obs_ay_m_per_s2"], 1.0 / dt, bands.bands, t_range_s=tuple(summary["passby_window_s"]),
+                          t0_s=float(t[0]))
+        ok = np.isfinite(lat.level_dB)
+        x = np.arange(ok.sum())
+        ax[2].bar(x, lat.level_dB[ok], color="tab:orange")
+        ax[2].set_xticks(x)
+        ax[2].set_xticklabels(np.array(lat.bands.label)[ok], rotation=90, fontsize=7)
+        ax[2].set_xlabel("1/3-octave band centre frequency (Hz)")
+        ax[2].set_ylabel("L_a lateral (dB re 1e-6 m/s²)")
+        lv = lat.level_dB[ok]
+        ax[2].set_ylim(max(0.0, np.nanmin(lv) - 10.0), np.nanmax(lv) + 6.0)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    path = out_dir / "lateral.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _plot_child(conn, args) -> None:

@@ -57,6 +57,10 @@ class SimulationResult:
                          f"(a_nc {c.get('a_nc_m_per_s2', float('nan')):.3f} m/s², cant deficiency "
                          f"{c.get('cant_deficiency_m', float('nan')) * 1e3:.1f} mm); rail head under the wheels "
                          f"{s['uy_max_m'] * 1e3:.3f} mm outward at most, twist {s['phi_max_rad']:.2e} rad")
+        if "ay_rms_m_per_s2" in s:
+            lines.append(f"lateral at the observation point: head {s['obs_uy_max_m'] * 1e3:.3f} mm outward at most, "
+                         f"acceleration peak {s['ay_peak_m_per_s2']:.3g} m/s², rms {s['ay_rms_m_per_s2']:.3g} m/s² "
+                         f"({s['ay_level_dB']:.1f} dB)")
         return "\n".join(lines)
 
 
@@ -398,6 +402,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     rec_vars = ([("rail", f"u[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
                 + [("rail", f"{q}[{i}]") for q in ("uy", "phi") for i in range(1, n + 1) if f"{q}[{i}]" in rail.vrs]
                 + [("rail", "obs.u"), ("rail", "obs.v"), ("rail", "obs.a")]
+                + [("rail", q) for q in ("obs.uy", "obs.vy", "obs.ay") if q in rail.vrs]
                 + [("vehicle", name) for name in vehicle.vrs if name.startswith(("car[", "contact_lost["))
                    and vehicle.variables[name].causality == "output" and vehicle.types[name] == "Real"])
     if K:   # a row per internal step: the rail's outputs after each, the vehicle's interpolated
@@ -407,6 +412,8 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         sub = {("rail", f"u[{i}]"): [f"u_sub[{i},{k}]" for k in range(1, K + 1)] for i in range(1, n + 1)}
         sub.update({("vehicle", f"F_mean[{i}]"): [f"F_sub[{i},{k}]" for k in range(1, K + 1)] for i in range(1, n + 1)})
         sub.update({("rail", q): [f"{q}_sub[{k}]" for k in range(1, K + 1)] for q in ("obs.u", "obs.v", "obs.a")})
+        sub.update({("rail", q): [f"{q}_sub[{k}]" for k in range(1, K + 1)] for q in ("obs.uy", "obs.vy", "obs.ay")
+                    if f"{q}_sub[1]" in rail.vrs})
         recorder = SubstepRecorder(rec_vars, every, substeps=K, sub_names=sub,
                                    hold=frozenset(x for x in rec_vars if x[1].startswith("contact_lost[")))
     else:
@@ -432,9 +439,10 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                     "rail_step_s": dt_rail, "own_kernel_table": bool(getattr(master, "own_table", False)),
                     "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)})
     bands = summary.pop("_bands")
+    bands_lateral = summary.pop("_bands_lateral", None)
     reference = reference_bands(case, cols, dt_rail, (dt_rail if K else h) * every, bands, summary) if histories else None
     if bands is not None:
-        write_csv(out_dir / "spectrum.csv", spectrum_columns(bands, reference))
+        write_csv(out_dir / "spectrum.csv", spectrum_columns(bands, reference, bands_lateral))
     job["spectra and summary"] = time.perf_counter() - tick
     plots = None
     if histories:                                    # the plots beside the results (plots.PlotJob)
@@ -490,6 +498,8 @@ def _columns(raw: dict) -> dict:
             out["obs_v_m_per_s"] = v
         elif var == "obs.a":
             out["obs_a_m_per_s2"] = v
+        elif var in ("obs.uy", "obs.vy", "obs.ay"):                 # the rail in both planes
+            out[{"obs.uy": "obs_uy_m", "obs.vy": "obs_vy_m_per_s", "obs.ay": "obs_ay_m_per_s2"}[var]] = v
         else:
             out[f"{src}_{var}".replace("[", "_").replace("]", "").replace(".", "_")] = v
     return out
@@ -523,12 +533,15 @@ def reference_bands(case: dict, cols: dict, dt: float, record_dt: float, bands, 
         return None
 
 
-def spectrum_columns(bands, reference=None) -> dict:
+def spectrum_columns(bands, reference=None, lateral=None) -> dict:
     """spectrum.csv's columns: the resolved bands, with the constant-load reference's level
-    (level_constant_loads_dB) beside the run's when there is one."""
+    (level_constant_loads_dB) beside the run's when there is one, and the rail head's lateral
+    acceleration's (level_lateral_dB) for the rail in both planes."""
     cols = bands.columns()
     if reference is not None:
         cols["level_constant_loads_dB"] = reference.level_dB
+    if lateral is not None:
+        cols["level_lateral_dB"] = lateral.level_dB
     keep = np.isfinite(np.asarray(bands.level_dB, dtype=float))
     return {k: np.asarray(v)[keep] for k, v in cols.items()}
 
@@ -569,6 +582,14 @@ def summarize(cols: dict, case: dict, dt: float) -> dict:
     if uy:                                        # the rail in both planes
         out["uy_max_m"] = float(np.max(uy))
         out["phi_max_rad"] = float(np.max([v for k, v in cols.items() if k.startswith("phi_rail_")]))
+    if "obs_ay_m_per_s2" in cols and out["_bands"] is not None:
+        ay = cols["obs_ay_m_per_s2"]
+        t1, t2 = out["passby_window_s"]
+        w = ay[(t >= t1) & (t <= t2)]
+        out.update({"obs_uy_max_m": float(cols["obs_uy_m"].max()), "ay_peak_m_per_s2": float(np.abs(w).max()),
+                    "ay_rms_m_per_s2": float(np.sqrt(np.mean(w ** 2))),
+                    "ay_level_dB": float(acceleration_level_dB(np.sqrt(np.mean(w ** 2))))})
+        out["_bands_lateral"] = band_levels(ay, 1.0 / dt, out["_bands"].bands, t_range_s=(t1, t2), t0_s=float(t[0]))
     return out
 
 

@@ -1178,8 +1178,16 @@ def _kink_positions(d: float, x_obs: float, L: float) -> np.ndarray:
 def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3, memory_s: float = 0.25,
                         n_per_bay: int = 32, chunk: int = 512, kinks: bool = True,
                         shear_kink: bool = True, speed: float | None = None,
-                        f_max: float | None = None) -> ObservationTable:
+                        f_max: float | None = None, track3d=None, load: str = "force",
+                        response: str = "w") -> ObservationTable:
     """Fixed-receiver kernels at x_obs for sources within the static influence length.
+
+    Both planes (``track3d``, a lateral.Track3D on ``track``): the ``response`` ('w' down or
+    'lateral', the head outward) to a unit ``load`` ('force' down or 'lateral', outward at the
+    head), from the 3D Bloch waves (by reciprocity, the conjugate load at x_obs). Kernels with a
+    lateral channel have no shear-wave part (the lateral beam's second branch cuts on at 13.9 kHz
+    for CHN60, above the quadrature): of their lateral shear kink at r = 0 they keep half
+    (docs/physics-lateral.md §12).
 
     h[m](r) = (1/π) Re ∫ H(x_obs, x_obs − r; ω) Z(ω) e^{iωmδt} dω, Z = (e^{iωδt} − 1)/(iω): the
     exact response to a unit force held over one step. By reciprocity H(x_obs, s) = H(s, x_obs):
@@ -1212,7 +1220,14 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
         raise v.ParameterError("track.support = non-causal (hysteretic) element is invalid for time-domain "
                                "Green's functions: use a Kelvin or Zener pad")
     d = track.spacing
-    L = _prune_length(track, tol)
+    conj = {"force": "w", "lateral": "lateral", "w": "force"}
+    if track3d is not None:
+        if load not in ("force", "lateral") or response not in ("w", "lateral"):
+            raise v.ParameterError(f"load, response = {load!r}, {response!r} is invalid: must be 'force' or 'lateral', "
+                                   f"'w' or 'lateral'")
+        if (load, response) != ("force", "w"):
+            shear_kink = False
+    L = _prune_length(track if track3d is None else track3d, tol)
     dr = d / n_per_bay
     r = np.arange(-L, L + 0.5 * dr, dr)
     shift = 0.5 * v.positive("speed_m_per_s", speed) * dt if speed is not None and shear_kink else 0.0
@@ -1234,12 +1249,20 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     K0 = np.zeros(len(r_all))                                   # lag 0 with the load at the step's end
     w_q = 2.0 * np.pi * f_top * BLEND_FROM                      # where the blend starts
     w_b = 2.0 * np.pi * nw * df                                 # where it ends
+    # the sign: per downward force, down, is the same number as per upward, up; with one vertical
+    # and one lateral quantity (outward both ways) it changes
+    sign = -1.0 if track3d is not None and (load == "force") != (response == "w") else 1.0
     for start in range(0, nw, chunk):
-        pt = PeriodicTrack(track, f[start:start + chunk])
+        if track3d is None:
+            pt = PeriodicTrack(track, f[start:start + chunk])
+            H = pt.receptance(x_obs - r_all, x_obs)                 # (nf, nr)
+        else:
+            pt = _periodic3d(track3d, f[start:start + chunk])
+            H = sign * pt.receptance(x_obs - r_all, x_obs, conj[response], conj[load])
         w = pt.omega
-        H = pt.receptance(x_obs - r_all, x_obs)                 # (nf, nr)
         Z = (np.exp(1j * w * dt) - 1.0) / (1j * w) * (2.0 * np.pi * df) / np.pi
-        H0 = pt.receptance(x_obs - r_all + shift, x_obs) if shift else None
+        H0 = (pt.receptance(x_obs - r_all + shift, x_obs) if track3d is None else
+              sign * pt.receptance(x_obs - r_all + shift, x_obs, conj[response], conj[load])) if shift else None
         if shear_kink:
             H = _blend_into_shear_waves(track.rail, H, w, r_all, w_q, w_b)
             if shift:
@@ -1377,13 +1400,16 @@ class Observer:
         self.hist = tuple(float(x) for x in state["hist"])
 
 
-def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None) -> str:
+def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None, track3d=None, load="force",
+                    response="w") -> str:
     """Cache key of an observation table: it depends on x_obs only through its place in the bay."""
     x_loc = round(float(x_obs) % track.spacing, 12)
     spec = {"v": CACHE_VERSION, "obs_v": OBSERVATION_VERSION, "track": repr(track), "x_loc": x_loc, "dt": float(dt),
             "tol": float(tol), "memory_s": float(memory_s)}
     if speed is not None:
         spec["speed"] = float(speed)
+    if track3d is not None:
+        spec.update({"track3d": repr(track3d), "load": load, "response": response})
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 
@@ -1402,10 +1428,12 @@ def _load_obs(path: Path) -> ObservationTable:
                             z["kink_J"] if "kink_J" in z else None)
 
 
-def observation_table(track: Track, x_obs, dt, tol=1e-3, memory_s=0.25, cache=True, speed=None) -> ObservationTable:
+def observation_table(track: Track, x_obs, dt, tol=1e-3, memory_s=0.25, cache=True, speed=None, track3d=None,
+                      load="force", response="w") -> ObservationTable:
     """Cached :func:`compute_observation`; a table of the same place in the bay is reused (shifted)."""
-    key = observation_key(track, x_obs, dt, tol, memory_s, speed)
+    key = observation_key(track, x_obs, dt, tol, memory_s, speed, track3d, load, response)
     t = _from_cache(f"obs-{key}.npz", _cache_dirs(cache),
-                    lambda: compute_observation(track, x_obs, dt, tol, memory_s, speed=speed), _save_obs, _load_obs)
+                    lambda: compute_observation(track, x_obs, dt, tol, memory_s, speed=speed, track3d=track3d,
+                                                load=load, response=response), _save_obs, _load_obs)
     t.x_obs = float(x_obs)   # the kernels depend on the relative position only (periodic track)
     return t

@@ -272,6 +272,13 @@ class TrackUnderTrain:
         self.uy = np.zeros(self.n)
         patch = v.in_range("obs.contact_patch_m", p.get("obs.contact_patch", 0.0), 0.0, 2.0 * self.obs_table.dr)
         self.observer = greens.Observer(self.obs_table, self.speed, self.s0, patch)
+        self.lateral_observers = []           # both planes: the head's lateral motion at obs.s (from Fy, from F)
+        if self.lateral:
+            for load in ("lateral", "force"):
+                t = greens.observation_table(self.track, self.x_obs, self.table.dt, tol, mem, cache=cache,
+                                             speed=self.speed, track3d=self.track3d, load=load, response="lateral")
+                self.lateral_observers.append(greens.Observer(t, self.speed, self.s0))
+        self.obs_lateral_seq = np.zeros((0, 3))
         self.u = np.zeros(self.n)
         self.v = np.zeros(self.n)
         self.time = 0.0
@@ -306,6 +313,8 @@ class TrackUnderTrain:
         self._free_after = None
         self.conv.preload(self._full(F0))
         self.observer.preload(F0)
+        for ob, Fo in zip(self.lateral_observers, (self.Fy, F0)):
+            ob.preload(Fo)
         if self.roll_conv is not None:
             self.roll_conv.preload(self._full(F0))
             self.phi = self.roll_conv.u[:self.n].copy()
@@ -347,6 +356,8 @@ class TrackUnderTrain:
             observer.step(F)
             if roll is not None:
                 self.phi = roll.step(Ff)[:self.n]
+            for ob, Fo in zip(self.lateral_observers, (self.Fy, F)):
+                ob.step(Fo)
         self.u = self._split(u)
         self.v = (u - u_old)[:self.n] / self.dt
         self.time += h
@@ -427,15 +438,18 @@ class TrackUnderTrain:
         if (fused and (roll is None or self.lateral) and conv.use_jit and observer.use_jit
                 and math.isfinite(F_seq.sum()) and (jit := _jit.kernels("_jit_rail")) is not None):
             F_w = F_seq if wheel_major else F_seq.T
-            if self.lateral:            # the lateral forces held; the twist stepped beside (one call a step)
+            if self.lateral:            # the lateral forces held; the twist and the lateral observers beside
                 F_w = np.concatenate([F_w, np.repeat(self.Fy[:, None], F_w.shape[1], axis=1)])
-                for F in F_w.T:
+                seq = np.empty((F_w.shape[1], 3))
+                for k, F in enumerate(F_w.T):
                     phi = roll.step(np.ascontiguousarray(F))
-                self.phi = phi[:self.n]
+                    seq[k] = self._step_lateral_observers(F[:self.n])
+                self.phi, self.obs_lateral_seq = phi[:self.n], seq
             return self._step_sequence_jit(jit, np.ascontiguousarray(F_w))
         if wheel_major:
             F_seq = F_seq.T
         u_seq, obs_seq = np.empty((len(F_seq), self.n)), np.empty((len(F_seq), 3))
+        lat_seq = np.empty((len(F_seq), 3))
         for k, F in enumerate(F_seq):
             F = self.check_forces(F)
             Ff = self._full(F)
@@ -446,6 +460,9 @@ class TrackUnderTrain:
             obs_seq[k] = observer.y
             if roll is not None:
                 self.phi = roll.step(Ff)[:self.n]
+            if self.lateral:
+                lat_seq[k] = self._step_lateral_observers(F)
+        self.obs_lateral_seq = lat_seq if self.lateral else self.obs_lateral_seq
         self.u = self._split(u)
         self.v = (u - u_old)[:self.n] / self.dt
         self.time += len(F_seq) * self.dt
@@ -613,11 +630,28 @@ class TrackUnderTrain:
         """(u, v, a) at the observation point (m, m/s, m/s², positive down)."""
         return self.observer.y
 
+    def _step_lateral_observers(self, F) -> np.ndarray:
+        """One internal step of the lateral observers (the held Fy, the vertical forces F); their
+        (u, v, a) after it."""
+        a, b = self.lateral_observers
+        a.step(self.Fy)
+        b.step(F)
+        return a.y + b.y
+
+    @property
+    def obs_lateral(self) -> np.ndarray:
+        """(u, v, a) of the rail head's lateral motion at the observation point (m, m/s, m/s²,
+        outward; both planes only), from the lateral and the vertical forces."""
+        if not self.lateral_observers:
+            return np.zeros(3)
+        return self.lateral_observers[0].y + self.lateral_observers[1].y
+
     def get_state(self) -> dict:
         return {"conv": self.conv.get_state(), "obs": self.observer.get_state(), "u": self.u.copy(),
                 "v": self.v.copy(), "time": self.time, "phi": self.phi.copy(),
                 "roll": self.roll_conv.get_state() if self.roll_conv is not None else None,
-                "Fy": self.Fy.copy(), "uy": self.uy.copy()}
+                "Fy": self.Fy.copy(), "uy": self.uy.copy(),
+                "lateral_obs": [ob.get_state() for ob in self.lateral_observers]}
 
     def set_state(self, s: dict):
         self._free_after = None
@@ -630,5 +664,7 @@ class TrackUnderTrain:
         if "Fy" in s:
             self.Fy = np.array(s["Fy"], dtype=float, copy=True)
             self.uy = np.array(s["uy"], dtype=float, copy=True)
+            for ob, st in zip(self.lateral_observers, s["lateral_obs"]):
+                ob.set_state(st)
         if self.roll_conv is not None:
             self.roll_conv.set_state(s["roll"])
