@@ -70,10 +70,12 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     from railcosim import cases
-    from railcosim.contact_form import ensure_contact_fmus, master_for, steps_of
+    from railcosim.build import contact_steps
+    from railcosim.contact_form import ensure_contact_fmus, master_for
     from railcosim.fmi import Slave
     from railcosim.master import Recorder
-    from railcosim.simulate import default_duration, run_simulation
+    from railcosim.cases import default_duration
+    from railcosim.simulate import run_simulation
     from railcosim import ssp
 
     case = cases.load_case("metro_r400")
@@ -88,7 +90,7 @@ def main(argv=None):
     ccase = json.loads(json.dumps(case))
     ccase["coupling"] = {"form": "contact", "step_s": 1e-4}
     ccase["simulation"]["substeps"] = 0
-    dt, h = steps_of(ccase)
+    dt, h = contact_steps(ccase)
     paths = ensure_contact_fmus(ccase, tmp / "fmus")
     arch = ssp.write_ssp(paths, tmp / "fmus" / ssp.ARCHIVE_CONTACT, ccase, stop_time=T)
     n_steps = int(round(T / h))

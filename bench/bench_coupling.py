@@ -50,8 +50,8 @@ def make_case(step: float, cars: str = "T", roughness: str = "iso3095", seed: in
 
 
 def fmu_dir_for(case: dict, root: Path) -> Path:
-    from railcosim.simulate import _stamp
-    return Path(root) / f"fmus_{_stamp(case)}"
+    from railcosim.build import stamp
+    return Path(root) / f"fmus_{stamp(case)}"
 
 
 def cosim(case: dict, algorithm: str, interface: bool, fmu_root: Path, duration: float | None = None,
@@ -232,14 +232,14 @@ CONTACT_ALGOS = ("jacobi", "gauss-seidel")
 
 def contact_cosim(case: dict, algorithm: str, h: float, fmu_root: Path, duration: float) -> dict:
     """One co-simulation of the contact form through the project master; records F_end, F, u, obs.u."""
-    from railcosim.contact_form import ensure_contact_fmus, master_for, steps_of
+    from railcosim.build import contact_steps, stamp
+    from railcosim.contact_form import ensure_contact_fmus, master_for
     from railcosim.fmi import Slave
     from railcosim.master import Recorder
-    from railcosim.simulate import _stamp
 
     case = dict(case, coupling={"form": "contact", "step_s": h})
-    dt, h = steps_of(case)
-    paths = ensure_contact_fmus(case, Path(fmu_root) / f"contact_{_stamp(case, ('CurvedRailTrackContact',))}")
+    dt, h = contact_steps(case)
+    paths = ensure_contact_fmus(case, Path(fmu_root) / f"contact_{stamp(case, ('CurvedRailTrackContact',))}")
     rail, veh = Slave.load("rail", paths["rail"]), Slave.load("vehicle", paths["vehicle"])
     n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
     m = master_for(rail, veh, algorithm, h)

@@ -30,7 +30,7 @@ from railcosim import build, cases, ssp  # noqa: E402
 from railcosim.contact_form import master_for  # noqa: E402
 from railcosim.fmi import Slave  # noqa: E402
 from railcosim.master import Recorder  # noqa: E402
-from railcosim.simulate import default_duration  # noqa: E402
+from railcosim.cases import default_duration  # noqa: E402
 
 from libcosim_host import run_ssp  # noqa: E402
 

@@ -49,7 +49,7 @@ def test_case_keys_of_the_lateral_build():
     case["track"]["cant_m"] = 0.05
     case.setdefault("fmu", {})["lateral"] = True
     cases.check_keys(case)
-    cases.check_fmu_inputs(case)
+    build.check_fmu_inputs(case)
     Y, a, h_d = build.curving_forces(case, [70e3])
     assert abs(h_d - (11.8 * 50**2 / 400 - 50) / 1e3) < 1e-4 and Y[0] > 0
     case["track"]["cant_m"] = 1.0
@@ -63,4 +63,4 @@ def test_case_keys_of_the_lateral_build():
     case["fmu"]["lateral"] = True
     case.setdefault("coupling", {})["form"] = "contact"
     with pytest.raises(ParameterError, match="contact"):
-        cases.check_fmu_inputs(case)
+        build.check_fmu_inputs(case)

@@ -9,8 +9,10 @@ sees false feedthrough reports an algebraic loop).
 """
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import json
+import math
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -326,17 +328,14 @@ def _greens_for(parameters: dict, n_wheels: int, folder: Path, roll: bool = Fals
 # The contact-in-track form: CurvedRailTrackContact.fmu (rail + contact + roughness) and
 # MetroTrainContact.fmu (the train without contact)
 # ----------------------------------------------------------------------------------------------
-FORMS = ("force", "contact")
-
-
 def form_of(case: dict) -> str:
     """[coupling] form: 'force' (rail: forces in, displacements out; the default) or 'contact'
     (the rail holds the contact: wheel motion in, forces out)."""
     from . import cases
 
     form = case.get("coupling", {}).get("form", "force")
-    if form not in FORMS:
-        raise cases.ParameterError(f"coupling.form = {form!r} is invalid: must be one of {list(FORMS)}")
+    if form not in cases.FORMS:
+        raise cases.ParameterError(f"coupling.form = {form!r} is invalid: must be one of {list(cases.FORMS)}")
     return form
 
 
@@ -385,7 +384,7 @@ def contact_vehicle_units(n_cars: int) -> dict[str, str]:
 
 def _roughness_file_resource(p: dict, extra: dict):
     """A roughness file (type 'file') goes into the FMU's resources; the parameter names it there."""
-    if p.get("roughness.type") == ROUGHNESS_TYPES["file"] and p.get("roughness.file"):
+    if p.get("roughness.type") == cases.ROUGHNESS_TYPES["file"] and p.get("roughness.file"):
         src = Path(p["roughness.file"])
         extra[src.name] = src
         p["roughness.file"] = src.name
@@ -466,9 +465,6 @@ def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
 # ----------------------------------------------------------------------------------------------
 # The vehicle FMU
 # ----------------------------------------------------------------------------------------------
-ROUGHNESS_TYPES = {"none": 0, "iso3095": 1, "cnossos": 2, "fra": 3, "file": 4}
-
-
 def vehicle_parameters_from_case(case: dict) -> tuple[dict, int]:
     """Flat vehicle-FMU parameters and the number of cars from a case's [train] and [roughness]."""
     from curvedrail.train_model import metro_defaults
@@ -483,9 +479,9 @@ def vehicle_parameters_from_case(case: dict) -> tuple[dict, int]:
     p["speed"] = float(tr.get("speed_m_per_s", p["speed"]))
     p["s_front"] = cases.front_position(case)
     kind = str(rough.get("type", "none"))
-    if kind not in ROUGHNESS_TYPES:
-        raise cases.ParameterError(f"roughness.type = {kind!r} is invalid: must be one of {sorted(ROUGHNESS_TYPES)}")
-    p["roughness.type"] = ROUGHNESS_TYPES[kind]
+    if kind not in cases.ROUGHNESS_TYPES:
+        raise cases.ParameterError(f"roughness.type = {kind!r} is invalid: must be one of {sorted(cases.ROUGHNESS_TYPES)}")
+    p["roughness.type"] = cases.ROUGHNESS_TYPES[kind]
     for key, name in (("seed", "roughness.seed"), ("scale", "roughness.scale"), ("length_m", "roughness.length"),
                       ("dx_m", "roughness.dx"), ("fra_class", "roughness.fra_class"), ("file", "roughness.file")):
         if key in rough:
@@ -579,3 +575,105 @@ def master_variables_of(case: dict) -> bool:
     if not isinstance(value, bool):
         raise cases.ParameterError(f"[fmu] master_variables = {value!r} is invalid: must be true or false")
     return value
+
+
+# ----------------------------------------------------------------------------------------------
+# What a build depends on, its lattice, the contact form's contract, the input checks of a build
+# ----------------------------------------------------------------------------------------------
+def stamp(case: dict, models=("CurvedRailTrack", "MetroTrain")) -> str:
+    """What a build depends on: the case's tables, the versions and the FMUs' own source files."""
+    import curvedrail
+
+    from . import results
+
+    keys = ("track", "train", "roughness", "observation", "simulation", "fmu")
+    h = hashlib.sha256(json.dumps({k: case.get(k) for k in keys}, sort_keys=True, default=str).encode())
+    h.update(json.dumps(results.versions(), sort_keys=True).encode())
+    sources = sorted(Path(curvedrail.__file__).parent.glob("*.py"))
+    sources += [entry_script(m) for m in (*models, "curvedrail_fmi")]
+    for src in sources:
+        h.update(src.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def lattice_step(case: dict, h: float) -> float:
+    """The communication step actually used: the rail's lattice step d/(M V) closest to h (M a
+    whole number: every wheel moves one lattice spacing per step, see curvedrail.greens), so any
+    speed works with any requested step; the difference is reported in results.json."""
+    from curvedrail.greens import lattice
+
+    V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
+    d = float(case.get("track", {}).get("spacing_m", 0.625))
+    return lattice(d, V, h)[2]
+
+
+def contact_connections(n: int, algorithm: str) -> list:
+    """The wiring of the contact form (railcosim.contact_form's module docstring): Connections of
+    railcosim.master."""
+    from .master import Connection
+
+    force = "F_end" if algorithm == "jacobi" else "F"
+    con = []
+    for i in range(1, n + 1):
+        con += [Connection("vehicle", f"z_wheel[{i}]", "rail", f"z_wheel[{i}]"),
+                Connection("vehicle", f"v_wheel[{i}]", "rail", f"v_wheel[{i}]"),
+                Connection("rail", f"{force}[{i}]", "vehicle", f"F[{i}]")]
+    return con
+
+
+def contact_steps(case: dict, step: float | None = None) -> tuple[float, float]:
+    """(internal step, communication step) in s, both on the rail's lattice (see lattice_step)."""
+    sim, cpl = case.get("simulation", {}), case.get("coupling", {})
+    dt = float(sim.get("dt_s", 1e-4))
+    h = float(step if step is not None else cpl.get("step_s", dt))
+    for name, x in (("simulation.dt_s", dt), ("coupling.step_s", h)):
+        if not (math.isfinite(x) and x > 0):
+            raise cases.ParameterError(f"{name} = {x!r} is invalid: must be > 0 (finite, s)")
+    dt = lattice_step(case, min(dt, h))
+    K = max(1, round(h / dt))
+    return dt, K * dt
+
+
+def check_fmu_inputs(case: dict) -> None:
+    """What the FMU build takes from the case, checked by the FMUs' own parameter checks
+    (curvedrail.track_model, curvedrail.train_model), cheaply: no Green's function is computed.
+    The roughness file must exist and hold the CSV columns."""
+    from curvedrail import train_model
+    from curvedrail import track_model
+    from curvedrail.vehicle import VehicleModel
+
+    from curvedrail import _validate as v
+
+    if cases.track_kind(case) != "periodic":
+        raise cases.ParameterError("[track] kind = 'finite' is invalid for the FMUs: must be 'periodic' "
+                             "(a finite beam has receptance and moving-load jobs only)")
+    cases.check_track(case)
+    model = VehicleModel(cases.train_from(case))
+    cases.check_limits(case, ("train", "roughness"))
+    with cases.case_names("train", "observation", "simulation", "roughness"):
+        s0 = model.wheel_positions(cases.front_position(case))
+        p = rail_parameters_from_case(case, s0)
+        track_model.track_from_parameters(p)
+        v.positive("speed_m_per_s", p["speed"])
+        track_model.wheel_positions_from(p, len(s0))
+        track_model.wheel_offsets_from(p, len(s0))
+        v.finite("obs.s_m", p["obs.s"])
+        v.in_range("obs.contact_patch_m", p["obs.contact_patch"], 0.0, p["track.spacing"] / 16.0)
+        if lateral_of(case):           # the rail in both planes: its section, fasteners, curving forces
+            if form_of(case) == "contact":
+                raise cases.ParameterError("[fmu] lateral = true is invalid with [coupling] form = 'contact': the rail in "
+                                     "both planes is built in the force form only")
+            track_model.track3d_from_parameters(p)
+            curving_forces(case, model.static_wheel_loads())
+        veh, n_cars = vehicle_parameters_from_case(case)
+        file = veh.get("roughness.file", "")
+        params = train_model.validate(veh)
+        train_model.train_from_parameters(params, n_cars)
+    rough = case.get("roughness", {})
+    if params["roughness.type"] in (1, 2, 3) and params["roughness.scale"] != 0.0:
+        L, dx = params["roughness.length"], params["roughness.dx"]
+        if not 4 * dx <= L <= cases.MAX_ROUGHNESS_SAMPLES * dx:
+            raise cases.ParameterError(f"[roughness] length_m = {L!r} is invalid: must be in [4, {cases.MAX_ROUGHNESS_SAMPLES:g}] "
+                                 f"times [roughness] dx_m = {dx!r}")
+    if rough.get("type") == "file":
+        cases.check_roughness_file(file)

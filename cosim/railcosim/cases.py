@@ -56,27 +56,37 @@ class Key:
 SOUND = "the range the track models are checked for"
 
 
-def _roughness_types():
-    from .build import ROUGHNESS_TYPES
 
+#: [coupling] form: the two coupling forms (railcosim.build builds each)
+FORMS = ("force", "contact")
+#: [roughness] type and the vehicle FMU's roughness.type code
+ROUGHNESS_TYPES = {"none": 0, "iso3095": 1, "cnossos": 2, "fra": 3, "file": 4}
+
+#: Vehicle-side variable names (templates in the wheel number i) that the rail's F[i], u[i], v[i],
+#: u_free[i] and C[i] connect to; a case's [coupling.mapping] table overrides them, so that a
+#: vehicle FMU from another tool (Simpack, a Modelica export, ...) can replace ours.
+DEFAULT_MAPPING = {"force": "F_mean[{i}]", "rail_displacement": "u_rail[{i}]", "rail_velocity": "v_rail[{i}]",
+                   "interface_displacement": "u_rail_free[{i}]", "interface_compliance": "C_rail[{i}]"}
+
+#: How far (m) before and after the observation point the pass-by is simulated by default.
+MARGIN_M = 10.0
+
+
+def _roughness_types():
     return tuple(ROUGHNESS_TYPES)
 
 
 def _algorithms():
-    from .simulate import ALGORITHMS
+    from .pipelined import ALGORITHMS
 
     return ALGORITHMS
 
 
 def _forms():
-    from .build import FORMS
-
     return tuple(FORMS)
 
 
 def _mapping_keys():
-    from .simulate import DEFAULT_MAPPING
-
     return tuple(Key(k, STRING) for k in DEFAULT_MAPPING)
 
 
@@ -589,51 +599,6 @@ def check_track3d(case: dict):
         return track3d_from(case)
 
 
-def check_fmu_inputs(case: dict) -> None:
-    """What the FMU build takes from the case, checked by the FMUs' own parameter checks
-    (curvedrail.track_model, curvedrail.train_model), cheaply: no Green's function is computed.
-    The roughness file must exist and hold the CSV columns."""
-    from curvedrail import train_model
-    from curvedrail import track_model
-    from curvedrail.vehicle import VehicleModel
-
-    from . import build
-
-    if track_kind(case) != "periodic":
-        raise ParameterError("[track] kind = 'finite' is invalid for the FMUs: must be 'periodic' "
-                             "(a finite beam has receptance and moving-load jobs only)")
-    check_track(case)
-    model = VehicleModel(train_from(case))
-    check_limits(case, ("train", "roughness"))
-    with case_names("train", "observation", "simulation", "roughness"):
-        s0 = model.wheel_positions(front_position(case))
-        p = build.rail_parameters_from_case(case, s0)
-        track_model.track_from_parameters(p)
-        v.positive("speed_m_per_s", p["speed"])
-        track_model.wheel_positions_from(p, len(s0))
-        track_model.wheel_offsets_from(p, len(s0))
-        v.finite("obs.s_m", p["obs.s"])
-        v.in_range("obs.contact_patch_m", p["obs.contact_patch"], 0.0, p["track.spacing"] / 16.0)
-        if build.lateral_of(case):           # the rail in both planes: its section, fasteners, curving forces
-            if build.form_of(case) == "contact":
-                raise ParameterError("[fmu] lateral = true is invalid with [coupling] form = 'contact': the rail in "
-                                     "both planes is built in the force form only")
-            track_model.track3d_from_parameters(p)
-            build.curving_forces(case, model.static_wheel_loads())
-        veh, n_cars = build.vehicle_parameters_from_case(case)
-        file = veh.get("roughness.file", "")
-        params = train_model.validate(veh)
-        train_model.train_from_parameters(params, n_cars)
-    rough = case.get("roughness", {})
-    if params["roughness.type"] in (1, 2, 3) and params["roughness.scale"] != 0.0:
-        L, dx = params["roughness.length"], params["roughness.dx"]
-        if not 4 * dx <= L <= MAX_ROUGHNESS_SAMPLES * dx:
-            raise ParameterError(f"[roughness] length_m = {L!r} is invalid: must be in [4, {MAX_ROUGHNESS_SAMPLES:g}] "
-                                 f"times [roughness] dx_m = {dx!r}")
-    if rough.get("type") == "file":
-        check_roughness_file(file)
-
-
 #: Most samples of a random roughness profile (length_m / dx_m): 10 km at 1 mm.
 MAX_ROUGHNESS_SAMPLES = 1e7
 
@@ -671,3 +636,14 @@ def finite(name: str, value) -> float:
         return v.finite(name, value)
     except ParameterError:
         raise ParameterError(f"{name} = {_short(value)} is invalid: must be a finite number") from None
+
+
+def default_duration(case: dict) -> float:
+    """Until the last wheel is MARGIN_M past the observation point (front starts where the case says)."""
+    from curvedrail.vehicle import VehicleModel
+
+    model = VehicleModel(train_from(case))
+    V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
+    x_obs = float(case.get("observation", {}).get("position_m", 0.0))
+    s_last = front_position(case) - model.wheel_offsets_m[-1]
+    return (x_obs + MARGIN_M - s_last) / V

@@ -19,51 +19,22 @@ internal step too.
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
 from . import build, cases
 from .fmi import Slave
-from .master import Connection, Master, Recorder
+from .master import Master, Recorder
 from .results import write_csv, write_metadata, write_results
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 FILES = {"rail": "CurvedRailTrackContact.fmu", "vehicle": "MetroTrainContact.fmu"}
 
 
-def connections(n: int, algorithm: str) -> list[Connection]:
-    """The wiring of the contact form (see the module docstring)."""
-    force = "F_end" if algorithm == "jacobi" else "F"
-    con = []
-    for i in range(1, n + 1):
-        con += [Connection("vehicle", f"z_wheel[{i}]", "rail", f"z_wheel[{i}]"),
-                Connection("vehicle", f"v_wheel[{i}]", "rail", f"v_wheel[{i}]"),
-                Connection("rail", f"{force}[{i}]", "vehicle", f"F[{i}]")]
-    return con
-
-
-def steps_of(case: dict, step: float | None = None) -> tuple[float, float]:
-    """(internal step, communication step) in s, both on the rail's lattice (see simulate.lattice_step)."""
-    from .simulate import lattice_step
-
-    sim, cpl = case.get("simulation", {}), case.get("coupling", {})
-    dt = float(sim.get("dt_s", 1e-4))
-    h = float(step if step is not None else cpl.get("step_s", dt))
-    for name, x in (("simulation.dt_s", dt), ("coupling.step_s", h)):
-        if not (math.isfinite(x) and x > 0):
-            raise cases.ParameterError(f"{name} = {x!r} is invalid: must be > 0 (finite, s)")
-    dt = lattice_step(case, min(dt, h))
-    K = max(1, round(h / dt))
-    return dt, K * dt
-
-
 def ensure_contact_fmus(case: dict, fmu_dir: Path | None = None) -> dict[str, Path]:
     """The case's contact-form FMUs: from the FMU cache (railcosim.fmu_cache), or, with
     ``fmu_dir``, in that folder (built unless a build of the same case is there)."""
-    from .simulate import _stamp
-
-    stamp = _stamp(case, ("CurvedRailTrackContact", "MetroTrainContact"))
+    stamp = build.stamp(case, ("CurvedRailTrackContact", "MetroTrainContact"))
     if fmu_dir is None:
         from . import ssp
         from .fmu_cache import cached
@@ -89,7 +60,7 @@ def master_for(rail: Slave, vehicle: Slave, algorithm: str, h: float) -> Master:
         raise cases.ParameterError(f"simulation.algorithm = {algorithm!r} is invalid with coupling.form = 'contact': "
                                    f"must be one of {list(ALGORITHMS)}")
     n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
-    return Master({"rail": rail, "vehicle": vehicle}, connections(n, algorithm), order=["rail", "vehicle"],
+    return Master({"rail": rail, "vehicle": vehicle}, build.contact_connections(n, algorithm), order=["rail", "vehicle"],
                   init_order=["vehicle", "rail"], algorithm=algorithm, step=h)
 
 
@@ -97,8 +68,8 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
                            duration: float | None = None, record_every: int | None = None, progress: bool = True,
                            fmu_dir: Path | None = None, csv: bool = False):
     """``curvedrail simulate`` of the contact form: results, spectra and plots as the force form's."""
-    from .simulate import (SimulationResult, _columns, default_duration, reference_bands, spectrum_columns, summarize,
-                           unpack_dirs, wall_split)
+    from .outcome import (SimulationResult, reference_bands, result_columns, spectrum_columns, summarize, unpack_dirs,
+                          wall_split)
 
     sim = case.get("simulation", {})
     asked = algorithm
@@ -110,12 +81,12 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     if algorithm not in ALGORITHMS:
         raise cases.ParameterError(f"algorithm = {algorithm!r} is invalid with coupling.form = 'contact': must be one "
                                    f"of {list(ALGORITHMS)}")
-    dt, h = steps_of(case, step)
+    dt, h = build.contact_steps(case, step)
     case = json.loads(json.dumps(case))
     case.setdefault("simulation", {})["dt_s"] = dt
     case["simulation"]["substeps"] = 0
     case.setdefault("coupling", {})["step_s"] = h
-    T = float(duration or sim.get("duration_s") or 0.0) or default_duration(case)
+    T = float(duration or sim.get("duration_s") or 0.0) or cases.default_duration(case)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = ensure_contact_fmus(case, Path(fmu_dir) if fmu_dir else None)
@@ -137,7 +108,7 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     t0 = time.perf_counter()
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
-    cols = _columns(recorder.result())
+    cols = result_columns(recorder.result())
     summary = summarize(cols, case, h * every)
     if note:
         summary["algorithm_note"] = note

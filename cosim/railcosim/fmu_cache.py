@@ -1,6 +1,6 @@
 """Built FMUs, reused across runs: a content-addressed cache beside the Green's functions.
 
-A build is named by what goes into it (``simulate._stamp``: the case's tables, the versions and the
+A build is named by what goes into it (``build.stamp``: the case's tables, the versions and the
 FMUs' source files) and lives in ``<cache>/fmus/<kind>-<stamp>/`` (``<cache>``: CURVEDRAIL_CACHE or
 ~/.cache/curvedrail, as the Green's functions), with each FMU unpacked once beside it
 (``unpacked/<file stem>/``), which the master loads from without extracting again. A result folder

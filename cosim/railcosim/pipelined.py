@@ -28,7 +28,10 @@ import time as _time
 import numpy as np
 
 from .fmi import FMUError
-from .master import Master, Recorder, RunReport
+from .master import ALGORITHMS as _MASTER_ALGORITHMS, Master, Recorder, RunReport
+
+#: The force form's algorithms (railcosim.simulate): the plain master's and the pipelined one
+ALGORITHMS = _MASTER_ALGORITHMS + ("pipelined",)
 
 
 class PipelinedMaster(Master):

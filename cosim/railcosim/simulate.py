@@ -7,98 +7,22 @@ stopped early), ``spectrum.csv`` (1/3-octave levels of the rail acceleration) an
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import build as _build, cases
+from .cases import DEFAULT_MAPPING, default_duration
 from .fmi import Slave
-from .master import ALGORITHMS as _MASTER_ALGORITHMS, Connection, Master, Recorder, SubstepRecorder
+from .master import Connection, Master, Recorder, SubstepRecorder
+from .outcome import (SimulationResult, reference_bands, result_columns, spectrum_columns, summarize, unpack_dirs,
+                      wall_split)
+from .pipelined import ALGORITHMS
 from .results import write_csv, write_metadata, write_results
 
 #: the master's algorithms and the pipelined one (railcosim.pipelined)
-ALGORITHMS = _MASTER_ALGORITHMS + ("pipelined",)
-
-#: How far (m) before and after the observation point the pass-by is simulated by default.
-MARGIN_M = 10.0
-
-
-@dataclass
-class SimulationResult:
-    out_dir: Path
-    columns: dict
-    summary: dict
-    report: object
-
-    def summary_text(self) -> str:
-        s = self.summary
-        lines = [f"results in {self.out_dir}"]
-        if self.report.error:
-            lines.append(f"STOPPED EARLY: {self.report.error}")
-        if s.get("algorithm_note"):
-            lines.append(f"note: {s['algorithm_note']}")
-        lines += [
-            f"simulated {s['t_end_s']:.3f} s in {s['wall_s']:.1f} s wall (real-time factor {s['real_time_factor']:.2f}), "
-            f"{s['algorithm']} at {s['step_s']:g} s; wall time: "
-            + ", ".join(f"{k} {v:.1f} s" for k, v in s.get("wall_split_s", {}).items()),
-            f"rail acceleration at the observation point: peak {s['a_peak_m_per_s2']:.3g} m/s², "
-            f"rms {s['a_rms_m_per_s2']:.3g} m/s² ({s['a_level_dB']:.1f} dB re 1e-6 m/s², pass-by window)",
-            "dominant 1/3-octave bands: " + ", ".join(f"{lab} Hz ({lev:.1f} dB)" for lab, _, lev in s["dominant_bands"]),
-            f"contact force: peak {s['F_peak_N'] / 1e3:.2f} kN, min {s['F_min_N'] / 1e3:.2f} kN, "
-            f"rms dynamic {s['F_dyn_rms_N'] / 1e3:.3f} kN; contact lost at {s['contact_lost_samples']} samples",
-        ]
-        if "uy_max_m" in s:
-            c = s.get("curving", {})
-            lines.append(f"lateral: quasi-static curving force {c.get('Y_N', [float('nan')])[0] / 1e3:.2f} kN per wheel "
-                         f"(a_nc {c.get('a_nc_m_per_s2', float('nan')):.3f} m/s², cant deficiency "
-                         f"{c.get('cant_deficiency_m', float('nan')) * 1e3:.1f} mm); rail head under the wheels "
-                         f"{s['uy_max_m'] * 1e3:.3f} mm outward at most, twist {s['phi_max_rad']:.2e} rad")
-        if "ay_rms_m_per_s2" in s:
-            lines.append(f"lateral at the observation point: head {s['obs_uy_max_m'] * 1e3:.3f} mm outward at most, "
-                         f"acceleration peak {s['ay_peak_m_per_s2']:.3g} m/s², rms {s['ay_rms_m_per_s2']:.3g} m/s² "
-                         f"({s['ay_level_dB']:.1f} dB)")
-        return "\n".join(lines)
-
-
-def _stamp(case: dict, models=("CurvedRailTrack", "MetroTrain")) -> str:
-    """What a build depends on: the case's tables, the versions and the FMUs' own source files."""
-    import curvedrail
-
-    from . import build, results
-
-    keys = ("track", "train", "roughness", "observation", "simulation", "fmu")
-    h = hashlib.sha256(json.dumps({k: case.get(k) for k in keys}, sort_keys=True, default=str).encode())
-    h.update(json.dumps(results.versions(), sort_keys=True).encode())
-    sources = sorted(Path(curvedrail.__file__).parent.glob("*.py"))
-    sources += [build.entry_script(m) for m in (*models, "curvedrail_fmi")]
-    for src in sources:
-        h.update(src.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def wall_split(wall: float, report, master) -> dict[str, float]:
-    """Where the wall time of a run went (s): the FMUs' instantiation and initialisation, each
-    FMU's doStep (its physics and the pythonfmu glue of the call), each FMU's getReal/setReal
-    after initialisation (the master's exchange and recording), and the master's own stepping
-    and recording bookkeeping (the rest)."""
-    out = {"initialisation": float(report.init_wall_s)}
-    out.update({f"{n}.doStep": float(t) for n, t in report.step_wall_s.items()})
-    out.update({f"{n}.getReal/setReal": float(s.io_wall_s - s.io_wall_init_s)
-                for n, s in master.slaves.items()})
-    if getattr(master, "algorithm", "") == "pipelined" and hasattr(master.slaves["rail"], "step_async"):
-        # the rail runs in its worker process at the same time: its parts are not in the sum, and
-        # the rest includes the master's waiting for it
-        par = {f"{k} (worker process, in parallel)": out.pop(k) for k in ("rail.doStep", "rail.getReal/setReal")}
-        out["master (rest, incl. waiting for the rail)"] = float(wall - sum(out.values()))
-        out.update(par)
-        return out
-    out["master (rest)"] = float(wall - sum(out.values()))
-    return out
-
 
 def ensure_fmus(case: dict, fmu_dir: Path | None = None) -> dict[str, Path]:
     """The case's FMUs (force form): from the FMU cache (railcosim.fmu_cache; built there unless a
@@ -106,7 +30,7 @@ def ensure_fmus(case: dict, fmu_dir: Path | None = None) -> dict[str, Path]:
     (built unless the same build is there)."""
     from .fmus import build_fmus
 
-    stamp = _stamp(case)
+    stamp = _build.stamp(case)
     if fmu_dir is None:
         from .fmu_cache import cached
         got = cached("force", stamp, lambda d: build_fmus(case, d, forms=["force"]))
@@ -119,50 +43,6 @@ def ensure_fmus(case: dict, fmu_dir: Path | None = None) -> dict[str, Path]:
     built = build_fmus(case, fmu_dir, forms=["force"])
     stamp_file.write_text(stamp)
     return {k: Path(built[k]) for k in paths}
-
-
-def unpack_dirs(paths: dict[str, Path], out_dir: Path, suffix: str = "") -> dict[str, str]:
-    """Where each FMU is unpacked: beside it once, for a cached build (railcosim.fmu_cache), else in
-    out_dir/fmus/unpacked/<name><suffix>."""
-    from . import fmu_cache
-
-    out = {}
-    for name in ("rail", "vehicle"):
-        p = Path(paths[name])
-        if p.parent.parent == fmu_cache.root():
-            out[name] = str(fmu_cache.unpacked(p))
-        else:
-            out[name] = str(Path(out_dir) / "fmus" / "unpacked" / f"{name}{suffix}")
-    return out
-
-
-def lattice_step(case: dict, h: float) -> float:
-    """The communication step actually used: the rail's lattice step d/(M V) closest to h (M a
-    whole number: every wheel moves one lattice spacing per step, see curvedrail.greens), so any
-    speed works with any requested step; the difference is reported in results.json."""
-    from curvedrail.greens import lattice
-
-    V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
-    d = float(case.get("track", {}).get("spacing_m", 0.625))
-    return lattice(d, V, h)[2]
-
-
-def default_duration(case: dict) -> float:
-    """Until the last wheel is MARGIN_M past the observation point (front starts where the case says)."""
-    from curvedrail.vehicle import VehicleModel
-
-    model = VehicleModel(cases.train_from(case))
-    V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
-    x_obs = float(case.get("observation", {}).get("position_m", 0.0))
-    s_last = cases.front_position(case) - model.wheel_offsets_m[-1]
-    return (x_obs + MARGIN_M - s_last) / V
-
-
-#: Vehicle-side variable names (templates in the wheel number i) that the rail's F[i], u[i], v[i],
-#: u_free[i] and C[i] connect to; a case's [coupling.mapping] table overrides them, so that a
-#: vehicle FMU from another tool (Simpack, a Modelica export, ...) can replace ours.
-DEFAULT_MAPPING = {"force": "F_mean[{i}]", "rail_displacement": "u_rail[{i}]", "rail_velocity": "v_rail[{i}]",
-                   "interface_displacement": "u_rail_free[{i}]", "interface_compliance": "C_rail[{i}]"}
 
 
 def coupling_mapping(case: dict, vehicle: Slave) -> dict:
@@ -343,7 +223,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                                 interface if interface is not None else bool(sim.get("interface", True)))
     h_asked = cases.v.positive("step" if step is not None else "[simulation] dt_s",
                                step if step is not None else sim.get("dt_s", 1e-4))
-    h = lattice_step(case, h_asked)
+    h = _build.lattice_step(case, h_asked)
     if step is not None or h != h_asked or K != sim.get("substeps", 0):   # what the FMUs are built for
         case = json.loads(json.dumps(case))
         case.setdefault("simulation", {})["dt_s"] = h
@@ -424,7 +304,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     wall = time.perf_counter() - t0
     job["co-simulation"] = wall
     tick = time.perf_counter()
-    cols = _columns(recorder.result())
+    cols = result_columns(recorder.result())
     summary = summarize(cols, case, (dt_rail if K else h) * every)
     if "uy_max_m" in summary:
         from curvedrail.vehicle import VehicleModel
@@ -477,122 +357,6 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     return SimulationResult(out_dir, cols, summary, report)
 
 
-def _columns(raw: dict) -> dict:
-    """Result columns with units in the names."""
-    out = {"time_s": raw.pop("time_s")}
-    for k, v in raw.items():
-        src, var = k.split(".", 1)
-        if src == "rail" and var.startswith("F["):
-            out[f"F_contact_{var[2:-1]}_N"] = v
-        elif src == "vehicle" and var.startswith("F_mean["):     # recorded from F_sub with substeps
-            out[f"F_contact_{var[7:-1]}_N"] = v
-        elif var.startswith("u["):
-            out[f"u_rail_{var[2:-1]}_m"] = v
-        elif src == "rail" and var.startswith("uy["):               # the rail in both planes
-            out[f"uy_rail_{var[3:-1]}_m"] = v
-        elif src == "rail" and var.startswith("phi["):
-            out[f"phi_rail_{var[4:-1]}_rad"] = v
-        elif var == "obs.u":
-            out["obs_u_m"] = v
-        elif var == "obs.v":
-            out["obs_v_m_per_s"] = v
-        elif var == "obs.a":
-            out["obs_a_m_per_s2"] = v
-        elif var in ("obs.uy", "obs.vy", "obs.ay"):                 # the rail in both planes
-            out[{"obs.uy": "obs_uy_m", "obs.vy": "obs_vy_m_per_s", "obs.ay": "obs_ay_m_per_s2"}[var]] = v
-        else:
-            out[f"{src}_{var}".replace("[", "_").replace("]", "").replace(".", "_")] = v
-    return out
-
-
-def passby_window(case: dict, t: np.ndarray) -> tuple[float, float]:
-    """Time window from the front wheel 2 m before to the last wheel 2 m after the observation point."""
-    from curvedrail.vehicle import VehicleModel
-
-    model = VehicleModel(cases.train_from(case))
-    V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
-    x_obs = float(case.get("observation", {}).get("position_m", 0.0))
-    s_front = cases.front_position(case)
-    t1 = (x_obs - 2.0 - s_front) / V
-    t2 = (x_obs + 2.0 - (s_front - model.wheel_offsets_m[-1])) / V
-    return max(t1, float(t[0])), min(t2, float(t[-1]))
-
-
-def reference_bands(case: dict, cols: dict, dt: float, record_dt: float, bands, summary: dict):
-    """The 1/3-octave levels of the rail under the case's train with constant static loads
-    (railcosim.exact) in the run's bands and pass-by window, or None. A failure is reported in
-    ``summary['reference_error']``, not raised: the curve is an extra, the run's results stay."""
-    if bands is None or "passby_window_s" not in summary:
-        return None
-    try:
-        from .exact import constant_load_bands
-
-        return constant_load_bands(case, cols["time_s"], dt, record_dt, bands, summary["passby_window_s"])
-    except Exception as exc:  # noqa: BLE001 - see the docstring
-        summary["reference_error"] = repr(exc)
-        return None
-
-
-def spectrum_columns(bands, reference=None, lateral=None) -> dict:
-    """spectrum.csv's columns: the resolved bands, with the constant-load reference's level
-    (level_constant_loads_dB) beside the run's when there is one, and the rail head's lateral
-    acceleration's (level_lateral_dB) for the rail in both planes."""
-    cols = bands.columns()
-    if reference is not None:
-        cols["level_constant_loads_dB"] = reference.level_dB
-    if lateral is not None:
-        cols["level_lateral_dB"] = lateral.level_dB
-    keep = np.isfinite(np.asarray(bands.level_dB, dtype=float))
-    return {k: np.asarray(v)[keep] for k, v in cols.items()}
-
-
-def summarize(cols: dict, case: dict, dt: float) -> dict:
-    """Peak and rms acceleration, 1/3-octave levels over the pass-by, peak contact forces."""
-    from .spectra import acceleration_level_dB, band_levels, dominant_bands, third_octave_bands
-
-    t = cols["time_s"]
-    a = cols.get("obs_a_m_per_s2", np.zeros_like(t))
-    F = np.array([v for k, v in cols.items() if k.startswith("F_contact_")])
-    out = {"_bands": None, "dominant_bands": []}
-    if len(t) > 8:
-        t1, t2 = passby_window(case, t)
-        sel = (t >= t1) & (t <= t2)
-        if sel.sum() <= 8:   # the run stopped before (or does not reach) the pass-by: the whole record
-            t1, t2 = float(t[0]), float(t[-1]) + 0.5 * dt
-            sel = np.ones(len(t), bool)
-        a_w = a[sel]
-        a_rms = float(np.sqrt(np.mean(a_w**2)))
-        f_hi = min(5000.0, 0.5 / dt / 1.13)
-        bands = band_levels(a, 1.0 / dt, third_octave_bands(1.0, f_hi), t_range_s=(t1, t2), t0_s=float(t[0]))
-        out.update({"_bands": bands, "dominant_bands": [tuple(b) for b in dominant_bands(bands, 3)],
-                    "a_peak_m_per_s2": float(np.abs(a_w).max()), "a_rms_m_per_s2": a_rms,
-                    "a_level_dB": float(acceleration_level_dB(a_rms)), "passby_window_s": [t1, t2],
-                    "band_averaging": bands.averaging})
-    else:
-        out.update({"a_peak_m_per_s2": float("nan"), "a_rms_m_per_s2": float("nan"), "a_level_dB": float("nan")})
-    if F.size:
-        F0 = F[:, :1]
-        out.update({"F_peak_N": float(F.max()), "F_min_N": float(F.min()),
-                    "F_dyn_rms_N": float(np.sqrt(np.mean((F - F0) ** 2))),
-                    "contact_lost_samples": int((F <= 0.0).sum())})
-    else:
-        out.update({"F_peak_N": float("nan"), "F_min_N": float("nan"), "F_dyn_rms_N": float("nan"),
-                    "contact_lost_samples": 0})
-    uy = [v for k, v in cols.items() if k.startswith("uy_rail_")]
-    if uy:                                        # the rail in both planes
-        out["uy_max_m"] = float(np.max(uy))
-        out["phi_max_rad"] = float(np.max([v for k, v in cols.items() if k.startswith("phi_rail_")]))
-    if "obs_ay_m_per_s2" in cols and out["_bands"] is not None:
-        ay = cols["obs_ay_m_per_s2"]
-        t1, t2 = out["passby_window_s"]
-        w = ay[(t >= t1) & (t <= t2)]
-        out.update({"obs_uy_max_m": float(cols["obs_uy_m"].max()), "ay_peak_m_per_s2": float(np.abs(w).max()),
-                    "ay_rms_m_per_s2": float(np.sqrt(np.mean(w ** 2))),
-                    "ay_level_dB": float(acceleration_level_dB(np.sqrt(np.mean(w ** 2))))})
-        out["_bands_lateral"] = band_levels(ay, 1.0 / dt, out["_bands"].bands, t_range_s=(t1, t2), t0_s=float(t[0]))
-    return out
-
-
 # ----------------------------------------------------------------------------------------------
 # The input of a run, checked before anything is built or written
 # ----------------------------------------------------------------------------------------------
@@ -621,7 +385,7 @@ def check_simulation(case: dict, algorithm=None, step=None, duration=None, subst
     fl = {"algorithm": "--algorithm", "step": "--step", "duration": "--duration", "substeps": "--substeps",
           "record_every": "--record-every", **(flags or {})}
     cases.check_keys(case)
-    cases.check_fmu_inputs(case)
+    _build.check_fmu_inputs(case)
     sim = case.get("simulation", {})
     form = form if form is not None else form_of(case)
     if form == "contact":
@@ -640,7 +404,7 @@ def check_simulation(case: dict, algorithm=None, step=None, duration=None, subst
     name, h_asked = _source(fl["step"], step, "dt_s", sim, 1e-4)
     with cases.case_names(extra={"solver.h_max": name}):
         train_model._check(train_model._SPECS["solver.h_max"], h_asked)
-        dt_rail = lattice_step(case, float(h_asked))
+        dt_rail = _build.lattice_step(case, float(h_asked))
         if dt_rail != h_asked:
             train_model._check(train_model._SPECS["solver.h_max"], dt_rail)
     # the range of the Green's functions' tolerance (curvedrail.track_model.TrackUnderTrain)
@@ -672,7 +436,7 @@ def _duration(case: dict, duration, flag: str) -> tuple[str, float]:
 def _check_contact(case: dict, algorithm, step, duration, record_every, fl) -> dict:
     """The contact form's settings (railcosim.contact_form): its algorithms, the communication
     step ([coupling] step_s or --step, > 0; the internal step [simulation] dt_s)."""
-    from .contact_form import ALGORITHMS as CONTACT_ALGORITHMS, steps_of
+    from .contact_form import ALGORITHMS as CONTACT_ALGORITHMS
 
     if algorithm is not None and algorithm not in CONTACT_ALGORITHMS:
         raise cases.ParameterError(f"{fl['algorithm']} = {algorithm!r} is invalid with [coupling] form = 'contact': "
@@ -681,7 +445,7 @@ def _check_contact(case: dict, algorithm, step, duration, record_every, fl) -> d
     if step is not None or "step_s" in case.get("coupling", {}):
         cases.positive(name, step if step is not None else case["coupling"]["step_s"])
     cases.positive(cases.label("simulation", "dt_s"), case.get("simulation", {}).get("dt_s", 1e-4))
-    dt, h = steps_of(case, step)
+    dt, h = _build.contact_steps(case, step)
     from curvedrail.vehicle import VehicleModel
 
     from .build import rail_contact_parameters_from_case

@@ -42,6 +42,8 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
+from . import build, cases
+
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
@@ -79,8 +81,7 @@ def coupling(vehicle_md, n_wheels: int, rail_md=None) -> list[tuple[str, str, st
     The contact-in-track form (a rail with inputs z_wheel[i]) is wired for a Jacobi master:
     vehicle.z_wheel, v_wheel -> rail.z_wheel, v_wheel; rail.F_end -> vehicle.F (railcosim.contact_form)."""
     if rail_md is not None and any(v.name == "z_wheel[1]" and v.causality == "input" for v in rail_md.modelVariables):
-        from .contact_form import connections
-        return [(c.src, c.src_var, c.dst, c.dst_var) for c in connections(n_wheels, "jacobi")]
+        return [(c.src, c.src_var, c.dst, c.dst_var) for c in build.contact_connections(n_wheels, "jacobi")]
     names = {v.name for v in vehicle_md.modelVariables}
     force = "F_mean" if "F_mean[1]" in names else "F"
     out = []
@@ -158,14 +159,13 @@ def case_parameters(case: dict) -> dict:
     """Parameter values of the case per component: {'rail': {...}, 'vehicle': {...}}."""
     from curvedrail.vehicle import VehicleModel
 
-    from . import build, cases
 
     model = VehicleModel(cases.train_from(case))
     s0 = model.wheel_positions(cases.front_position(case))
     rail = dict(build.rail_parameters_from_case(case, s0))
     rail.update({f"wheel.s0[{i + 1}]": float(s) for i, s in enumerate(s0)})
     veh, _ = build.vehicle_parameters_from_case(case)
-    if veh.get("roughness.type") == build.ROUGHNESS_TYPES["file"] and veh.get("roughness.file"):
+    if veh.get("roughness.type") == cases.ROUGHNESS_TYPES["file"] and veh.get("roughness.file"):
         veh["roughness.file"] = Path(veh["roughness.file"]).name     # shipped inside the vehicle FMU
     # the contact form's rail also takes the static loads and the contact and roughness values
     rail.update({f"wheel.F_static[{i + 1}]": float(F) for i, F in enumerate(model.static_wheel_loads())})
@@ -186,13 +186,11 @@ def write_ssp(fmus: dict, path: Path, case: dict | None = None, step: float | No
     if step is None:
         step = float(sim.get("dt_s", 1e-4))
         if case is not None and "z_wheel[1]" in {v.name for v in read_model_description(str(fmus["rail"])).modelVariables}:
-            from .contact_form import steps_of
-            step = steps_of(case)[1]
+            step = build.contact_steps(case)[1]
     if stop_time is None:
         stop_time = float(sim.get("duration_s") or 0.0)
         if not stop_time > 0 and case is not None:
-            from .simulate import default_duration
-            stop_time = default_duration(case)
+            stop_time = cases.default_duration(case)
         if not (stop_time > 0 and math.isfinite(stop_time)):
             stop_time = 1.0
     _register_namespaces()
