@@ -23,6 +23,8 @@ import numpy as np
 
 import curvedrail
 
+from . import cases
+
 # SI base-unit exponents of the unit names used by the FMUs (kg, m, s, rad).
 UNITS = {
     "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
@@ -331,8 +333,6 @@ def _greens_for(parameters: dict, n_wheels: int, folder: Path, roll: bool = Fals
 def form_of(case: dict) -> str:
     """[coupling] form: 'force' (rail: forces in, displacements out; the default) or 'contact'
     (the rail holds the contact: wheel motion in, forces out)."""
-    from . import cases
-
     form = case.get("coupling", {}).get("form", "force")
     if form not in cases.FORMS:
         raise cases.ParameterError(f"coupling.form = {form!r} is invalid: must be one of {list(cases.FORMS)}")
@@ -343,8 +343,6 @@ def rail_contact_parameters_from_case(case: dict, wheel_positions, static_loads)
     """Flat parameters of CurvedRailTrackContact: the rail's (as the force form), the static wheel
     loads and the contact and roughness values of the vehicle FMU."""
     from curvedrail.contact_track import CONTACT_PARAMETERS
-    from . import cases
-
     p = rail_parameters_from_case(case, wheel_positions)
     if any(p.pop(f"wheel.e[{i}]") != 0.0 for i in range(1, len(wheel_positions) + 1)):
         raise cases.ParameterError("train.contact_offset_m is invalid with coupling.form = 'contact': must be 0 "
@@ -394,8 +392,6 @@ def build_contact_fmus(case: dict, out_dir: Path, ship_greens: bool = True) -> d
     """DIR/CurvedRailTrackContact.fmu and DIR/MetroTrainContact.fmu for the case (the contact-in-track
     form); returns {'rail': path, 'vehicle': path}."""
     from curvedrail.vehicle import VehicleModel
-    from . import cases
-
     model = VehicleModel(cases.train_from(case))
     s0 = model.wheel_positions(cases.front_position(case))
     n = len(s0)
@@ -419,8 +415,6 @@ def build_contact_fmus(case: dict, out_dir: Path, ship_greens: bool = True) -> d
 def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
     """Flat rail-FMU parameters from a case's track, train speed, observation point and solver."""
     from curvedrail.track_model import metro_defaults
-    from . import cases
-
     track = cases.track_from(case)
     r, sup = track.rail, track.support
     p = metro_defaults(len(wheel_positions), wheel_positions)
@@ -469,8 +463,6 @@ def vehicle_parameters_from_case(case: dict) -> tuple[dict, int]:
     """Flat vehicle-FMU parameters and the number of cars from a case's [train] and [roughness]."""
     from curvedrail.train_model import metro_defaults
     from curvedrail.vehicle import metro_car
-    from . import cases
-
     tr, rough = case.get("train", {}), case.get("roughness", {})
     kinds = str(tr.get("cars", "TMTMMT"))
     p = metro_defaults()
@@ -513,7 +505,6 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
     dt_rail = float(case.get("simulation", {}).get("dt_s", 1e-4))
     dt = dt_rail * max(1, substeps_of(case))
     if K:
-        from . import cases
         M = own_table_rows(cases.track_from(case).spacing, p["speed"], dt_rail)
     else:
         M = 0
@@ -528,8 +519,6 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
 def substeps_of(case: dict) -> int:
     """simulation.substeps: the communication step in internal steps of the rail (0: one, without
     the substep interface)."""
-    from . import cases
-
     K = case.get("simulation", {}).get("substeps", 0)
     if not (isinstance(K, int) and not isinstance(K, bool) and 0 <= K <= 16):
         raise cases.ParameterError(f"simulation.substeps = {K!r} is invalid: must be a whole number in [0, 16]")
@@ -540,8 +529,6 @@ def lateral_of(case: dict) -> bool:
     """``[fmu] lateral`` (default false): the rail FMU in both planes (inputs Fy[i], outputs uy[i],
     phi[i]; docs/physics-lateral.md), its Fy[i] starting at the quasi-static curving forces
     (curving_forces)."""
-    from . import cases
-
     value = case.get("fmu", {}).get("lateral", False)
     if not isinstance(value, bool):
         raise cases.ParameterError(f"fmu.lateral = {value!r} is invalid: must be true or false")
@@ -553,8 +540,6 @@ def curving_forces(case: dict, static_loads):
     wheel on the rail (curvedrail.curving: Y_i = Q_i a_nc/g, a_nc = V²/R − g h_t/s) from the
     case's speed, radius, ``[track] cant_m`` (default 0) and ``rail_distance_m`` (default 1.5)."""
     from curvedrail import curving
-    from . import cases
-
     t = case.get("track", {})
     R = cases.track_from(case).radius
     V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
@@ -569,8 +554,6 @@ def master_variables_of(case: dict) -> bool:
     and the own-kernel tables (own.C[p,l] of the rail, rail_own.C[p,l] of the vehicle). False: FMUs
     for other masters, without them (the rail steps any multiple of solver.dt with the force held
     over the step; the variable counts are in docs/fmus.md)."""
-    from . import cases
-
     value = case.get("fmu", {}).get("master_variables", True)
     if not isinstance(value, bool):
         raise cases.ParameterError(f"[fmu] master_variables = {value!r} is invalid: must be true or false")
