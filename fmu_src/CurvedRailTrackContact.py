@@ -28,6 +28,7 @@ from pythonfmu.enums import Fmi2Initial
 
 import curvedrail.periodic
 from curvedrail._validate import ParameterError
+from curvedrail.errors import CurvedRailError
 from curvedrail.contact_track import CONTACT_PARAMETERS, ContactTrack, contact_defaults
 from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, metro_defaults
 from curvedrail_fmi import ModelSlave
@@ -133,7 +134,7 @@ class CurvedRailTrackContact(ModelSlave):
     def do_step(self, current_time, step_size):
         try:
             self.model.step(step_size, self._z, self._vz)
-        except (ParameterError, RuntimeError) as exc:
+        except CurvedRailError as exc:   # bad input or no convergence: fmi2Discard
             self.log_error(f"t = {current_time:.9g} s: {exc}")
             return False
         self._publish()

@@ -34,6 +34,7 @@ from pythonfmu.enums import Fmi2Initial
 
 from curvedrail import _jit
 from curvedrail._validate import ParameterError
+from curvedrail.errors import CurvedRailError
 from curvedrail.track_model import own_compliance_lookup
 from curvedrail.train_model import TRAIN_PARAMETERS, TrainModel, metro_defaults
 from curvedrail_fmi import ModelSlave
@@ -285,7 +286,7 @@ class MetroTrain(ModelSlave):
                 self._log_kernel(step_size)
             else:
                 self.model.step(step_size, self._u, self._v)
-        except (ParameterError, RuntimeError) as exc:
+        except CurvedRailError as exc:   # bad input or no convergence: fmi2Discard
             self.log_error(f"t = {current_time:.9g} s: {exc}")
             return False
         self._publish()

@@ -4,7 +4,7 @@ The numerical core (numpy/scipy only): parameters (:mod:`.params`), the curved T
 matrix (:mod:`.field`), the infinite periodic track (:mod:`.periodic`) and finite beams
 (:mod:`.finite`).
 """
-from ._validate import ParameterError
+from .errors import ConvergenceError, CurvedRailError, ParameterError
 from .params import (CHN60, DirectFixation, DoubleLayer, Hysteretic, Kelvin, RailSection, Track,
                      Zener, ballasted_double_layer, metro_direct_fixation)
 from .periodic import PeriodicTrack

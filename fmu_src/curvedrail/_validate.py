@@ -9,9 +9,7 @@ import math
 
 import numpy as np
 
-
-class ParameterError(ValueError):
-    """An invalid parameter value; the message names the parameter, value and valid range."""
+from .errors import ParameterError  # noqa: F401  (raised by the checks; imported from here by callers)
 
 
 def _fail(name: str, value, rule: str):

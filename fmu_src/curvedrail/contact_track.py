@@ -33,6 +33,7 @@ import numpy as np
 from . import _jit, train_model
 from ._validate import ParameterError
 from .contact import contact_constant, hertz_compression
+from .errors import ConvergenceError
 from .track_model import TrackUnderTrain
 
 #: What the rail needs to know of the wheels and the running surfaces besides their positions and
@@ -153,7 +154,7 @@ class ContactTrack:
             F = np.empty(self.n)
             if jit.hertz_solve(base, c, off, cross, d, iG15, tol2, self.max_iter, F) >= 0:
                 return d, F
-            raise RuntimeError("contact iteration in the rail did not converge")
+            raise ConvergenceError("contact iteration in the rail did not converge")
         for _ in range(self.max_iter):
             dp = np.maximum(d, 0.0)
             s = np.sqrt(dp)
@@ -164,7 +165,7 @@ class ContactTrack:
             if R @ R <= tol2:
                 return d, F
             d = d - R / (1.0 + 0.75 * c * s * iG15)
-        raise RuntimeError(f"contact iteration in the rail did not converge (max residual {np.max(np.abs(R)):.3g} m)")
+        raise ConvergenceError(f"contact iteration in the rail did not converge (max residual {np.max(np.abs(R)):.3g} m)")
 
     # ---- one communication step -------------------------------------------------------
     def step(self, h: float, z, v) -> np.ndarray:

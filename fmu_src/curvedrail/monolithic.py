@@ -65,6 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import ParameterError, positive
+from .errors import ConvergenceError
 from .greens import Convolution, GreensTable
 from .vehicle import ContactIntegrator, static_equilibrium
 
@@ -209,7 +210,7 @@ class MonolithicSolver:
             J = self._jacobian(C0, state["x"], e0, F1)
             u1 = u1 - np.linalg.solve(J, R)
         else:
-            raise RuntimeError(f"monolithic contact iteration did not converge at t = {self.t:.6g} s "
+            raise ConvergenceError(f"monolithic contact iteration did not converge at t = {self.t:.6g} s "
                                f"(max residual {np.max(np.abs(R)):.3g} m)")
         F_rail = 0.5 * (F0 + F1)
         t2 = time.perf_counter()

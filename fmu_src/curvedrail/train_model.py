@@ -36,6 +36,7 @@ import numpy as np
 
 from . import roughness as rg
 from ._validate import ParameterError
+from .errors import ConvergenceError
 from .vehicle import CarParams, ForceDrivenIntegrator, TrainParams, VehicleIntegrator, VehicleModel, metro_car
 
 
@@ -336,7 +337,7 @@ class TrainModel:
             slope = np.where(np.abs(dg) > 0.0, dg / np.where(x1 != x0, x1 - x0, 1.0), 1.0)
             slope = np.where(np.abs(slope) > 1e-6, slope, 1.0)
             x0, g0, x1 = x1, g1, x1 - g1 / slope
-        raise RuntimeError(f"interface coupling did not converge in {max_iter} iterations: "
+        raise ConvergenceError(f"interface coupling did not converge in {max_iter} iterations: "
                            f"max residual {np.abs(g1).max():.3g} m")
 
     def step_substeps(self, h: float, u_rail, u_free_w, Cp) -> np.ndarray:

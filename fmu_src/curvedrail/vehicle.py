@@ -56,6 +56,7 @@ import scipy.linalg
 from . import _jit
 from ._validate import ParameterError, finite_array, nonnegative, positive
 from .contact import HertzContact, hertz_force, hertz_stiffness
+from .errors import ConvergenceError
 
 GRAVITY = 9.81  # m/s^2, the value used for the 140 kN axle load of the preset
 
@@ -308,7 +309,7 @@ def static_equilibrium(K, f, wheel_dofs, G, u_rail_m=0.0, roughness_m=0.0, tol=1
         if np.max(np.abs(lam * dq[wheel_dofs])) < tol and lam == 1.0:
             break
     else:
-        raise RuntimeError("static_equilibrium did not converge")
+        raise ConvergenceError("static_equilibrium did not converge")
     F = hertz_force(q[wheel_dofs] + e, G)
     return q, F
 
@@ -438,7 +439,7 @@ class ContactIntegrator:
                 break
             delta -= phi / (1.0 - dD * (c15 * s - k0))
         else:
-            raise RuntimeError("contact Newton iteration did not converge; reduce h_max")
+            raise ConvergenceError("contact Newton iteration did not converge; reduce h_max")
         xl += Gg1 @ g
         self.x = xl
         self.F = F

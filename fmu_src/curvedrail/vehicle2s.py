@@ -66,6 +66,7 @@ import scipy.linalg
 
 from ._validate import ParameterError, finite, nonnegative, positive
 from .contact import HertzContact, hertz_force
+from .errors import ConvergenceError
 from .vehicle import CAR_DOFS, GRAVITY, NDOF_CAR, CarParams, TrainParams, metro_car
 
 ROLL_DOFS = ("phi_c", "phi_b1", "phi_b2", "phi_w1", "phi_w2", "phi_w3", "phi_w4")
@@ -358,7 +359,7 @@ def static_equilibrium_2s(K, f, B, G, e, tol=1e-14, maxiter=60):
     for _ in range(maxiter):
         delta = B.T @ q + e
         if np.any(delta <= 0):
-            raise RuntimeError("static_equilibrium_2s: a wheel lifted off in the iteration")
+            raise ConvergenceError("static_equilibrium_2s: a wheel lifted off in the iteration")
         F = hertz_force(delta, G)
         R = K @ q + B @ F - f
         kt = 1.5 * np.sqrt(delta) / G ** 1.5
@@ -367,7 +368,7 @@ def static_equilibrium_2s(K, f, B, G, e, tol=1e-14, maxiter=60):
         if np.max(np.abs(B.T @ dq)) < tol:
             break
     else:
-        raise RuntimeError("static_equilibrium_2s did not converge")
+        raise ConvergenceError("static_equilibrium_2s did not converge")
     return q, hertz_force(B.T @ q + e, G)
 
 
