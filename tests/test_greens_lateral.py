@@ -37,11 +37,12 @@ def test_both_planes_under_a_moving_wheel_against_the_moving_load_solution(table
     # rail under it in both planes at 3 positions of a bay (the support, a quarter, mid-bay),
     # sleeper-passing modulation included. Signs: vertical down per downward load, lateral
     # outward per outward load; the reference's vertical channel is per upward load (the same
-    # number), its cross terms change sign. Tolerances: the own responses within 2e-4 of
-    # themselves (the 0.2 % of the static deflection is 2e-3; measured 4.7e-5 vertical,
-    # 1.6e-4 lateral: the lateral kernels have no shear tail, their second branch cuts on at
-    # 13.9 kHz, above the quadrature, so the first-order truncation at 10 kHz stays); the cross
-    # terms within 3e-3 of themselves (measured 9e-4; they are 1.2 % and 0.2 % of the own ones).
+    # number), its cross terms change sign. Tolerances: the vertical own response within 2e-4 of
+    # itself (the 0.2 % of the static deflection is 2e-3; measured 8.6e-5), the lateral
+    # within 4e-4 (measured 2.0e-4: the kernels with a lateral channel end their quadrature at the
+    # Nyquist frequency, 5 kHz, and have no shear tail, their second branch cutting on at 13.9 kHz,
+    # so the first-order truncation stays); the cross terms within 3e-3 of themselves (measured
+    # 9.8e-4; they are 1.2 % and 0.2 % of the own ones).
     assert table.info["kinds"] == ["vertical", "lateral"] and (table.pair_class >= 0).all()
     s = table.dx * (np.arange(2 * table.M) + 1)          # the wheel at the end of each step
     ks = table.M + np.array([0, table.M // 4, table.M // 2])
@@ -56,7 +57,7 @@ def test_both_planes_under_a_moving_wheel_against_the_moving_load_solution(table
                 own, cross = _passing(s[k], "lateral", "lateral", FY), -_passing(s[k], "lateral", "w", FY)
                 e_own, e_cross = u[k, 1] / own - 1, u[k, 0] / cross - 1
             print(F, k, f"own {e_own:+.1e}  cross {e_cross:+.1e}  (cross/own {abs(cross / own):.1e})")
-            assert abs(e_own) < 2e-4 and abs(e_cross) < 3e-3
+            assert abs(e_own) < (2e-4 if F[0] else 4e-4) and abs(e_cross) < 3e-3
     assert table.info["memory_tail_rel"] < 1e-4
 
 

@@ -264,8 +264,18 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
             x_rel = (dl + m + 1) * dx + ph_i - ph_j - 0.5 * dx
             right = x_rel >= 0.0
             plan.append((c, p, (y_j, k_j), (ph_i, (y_i, k_i)), xi, g - n_cell * M, n_cell, right))
-    for start in range(0, nw, chunk):
-        fc = f[start:start + chunk]
+    # The classes with a lateral channel end their quadrature at the Nyquist frequency: there is no
+    # shear tail to meet for them (the vertical ones go on to default_f_max's twice Nyquist). Where
+    # only vertical classes remain, only their rows are made.
+    f_lat = 0.5 / dt if "lateral" in kinds else math.inf
+    vertical_only = np.array([k_j == "vertical" and k_i == "vertical" for (*_, k_j, k_i) in classes], dtype=bool)
+    n_lat = int(np.searchsorted(f, f_lat, side="right"))          # frequencies up to f_lat
+    bounds = [(a, min(a + chunk, n_lat)) for a in range(0, n_lat, chunk)]
+    if vertical_only.any():
+        bounds += [(a, min(a + chunk, nw)) for a in range(n_lat, nw, chunk)]
+    for start, stop in bounds:
+        fc = f[start:stop]
+        high = start >= n_lat                         # above f_lat: the vertical classes only
         pt = PeriodicTrack(track, fc) if track3d is None else _periodic3d(track3d, fc)
         w = pt.omega
         dw = 2.0 * np.pi * df
@@ -273,6 +283,8 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
         amp_cache, pow_cache = {}, {}
         P = {}
         for rk in rows_keys:
+            if high and rk[1][1] != "vertical":
+                continue
             for which in "RL":
                 G = _row_vectors(pt, M, dx, rk[0], which, weights(rk[1]))   # (nf, M, h)
                 Pc = np.transpose(G * np.exp(1j * w[:, None, None] * (np.arange(M) * dt)[None, :, None]), (2, 1, 0))
@@ -281,6 +293,8 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
         cols = {key: [] for key in P}
         where = {key: [] for key in P}
         for (c, p, y_j, rk, xi, jloc, n_cell, right) in plan:
+            if high and not vertical_only[c]:
+                continue
             if (xi, y_j) not in amp_cache:
                 amp_cache[(xi, y_j)] = _channel_amplitudes(pt, sec, xi, *y_j)
             a_R, a_L = amp_cache[(xi, y_j)]
