@@ -191,7 +191,9 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     position. Memory truncation and pruning are relative to √(S_i S_j), S the largest self-kernel
     sum of the receiver's and of the source's kind. The shear-wave tail is added to the
     vertical–vertical kernels only: the lateral beam's second branch cuts on at
-    √(k_y G A/(ρ I_lat))/2π = 13.9 kHz for CHN60, above the quadrature.
+    √(k_y G A/(ρ I_lat))/2π = 13.9 kHz for CHN60, above the quadrature. With ``response`` 'phi'
+    only the vertical channels receive (the twist at a wheel is one number; the lateral channel
+    would repeat it).
     """
     if response not in ("contact", "phi"):
         raise v.ParameterError(f"response = {response!r} is invalid: must be 'contact' or 'phi'")
@@ -232,6 +234,8 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
     keys, pair_class = {}, -np.ones((nwh, nwh), dtype=int)
     for i in range(nwh):
         for j in range(nwh):
+            if response == "phi" and kinds[i] == "lateral":
+                continue                  # a twist receiver repeats the vertical channel's at the same wheel
             if abs(s0[i] - s0[j]) <= L_cut or (s0[i] < s0[j] and s0[j] - s0[i] <= L_cut + V * memory_s):
                 key = (int(ell[i] - ell[j]), round(float(phi[j]), 12), round(float(phi[i]), 12),
                        round(float(y[j]), 12), round(float(y[i]), 12), kinds[j], kinds[i])
@@ -338,8 +342,11 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
             "n_frequencies": nw, "n_xi": len(q_xi), "n_xi_uniform": int(min(n_xi, M)), "support_window_steps": w_sup,
             "tol": tol}
     if track3d is not None:
-        info["kinds"] = list(kinds)
-    K, pair_class, info = _truncate_and_prune(H, pair_class, tol, info, [(k_j, k_i) for (*_, k_j, k_i) in classes])
+        info["kinds"], info["response"] = list(kinds), response
+    # the twist is one output: its kernels relative to the largest; the two planes' own responses
+    # each relative to its kind's
+    K, pair_class, info = _truncate_and_prune(H, pair_class, tol, info, None if response == "phi" else
+                                              [(k_j, k_i) for (*_, k_j, k_i) in classes])
     K = _interpolate_xi(K, q_xi, M)
     return GreensTable(M, dx, dt, V, s0, K, pair_class, ell, info)
 
@@ -752,7 +759,7 @@ def _fit_tails(K: np.ndarray, m1: int, n_poles: int, n_signals: int = 8, groups=
 
 
 def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_poles: int = 16,
-                    max_fit_error: float = 2e-3, groups=None):
+                    max_fit_error: float = 2e-3, groups=None, group_errors: bool = True):
     """Kernels K[..., m] (m < mem) as an exact first part and damped exponentials (see
     :class:`ExpTailConvolution`). Returns ``fine`` (exact lags), poles z (P), the rows of
     [r (fine) | β (2P reals) | −β z^mem (2P reals)] per kernel (flattened leading axes, plus a zero
@@ -761,7 +768,9 @@ def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_pole
     label per class, K's first axis, "source>receiver" kinds): kernels of different kinds
     (compute_greens' two planes), each group's error relative to √(P_j P_i), P the peak of the
     self-kernels of its source's and of its receiver's kind (the truncation's scale), and the
-    poles drawn from every group."""
+    poles drawn from every group; with ``group_errors`` False the poles so, the error relative to
+    the peak kernel (the twist tables of the two planes: one output, whose vertical loads' share is
+    small)."""
     mem = K.shape[-1]
     rows = K.reshape(-1, mem)
     row_groups = None if groups is None else np.repeat(np.asarray(groups, dtype=object), rows.shape[0] // K.shape[0])
@@ -771,9 +780,10 @@ def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_pole
         m1 = max(8, int(round(f_s / dt)))
         if mem < m1 + 4 * n_poles:
             break
-        z_, alpha, tail, fitted = _fit_tails(rows, m1, n_poles, groups=row_groups)
+        # a third as many signals as poles (the matrix pencil's rank), at least 8 (the one-kind default)
+        z_, alpha, tail, fitted = _fit_tails(rows, m1, n_poles, n_signals=max(8, n_poles // 3), groups=row_groups)
         beta_ = alpha * z_ ** (-m1)
-        if row_groups is None:
+        if row_groups is None or not group_errors:
             err = float(np.abs(fitted - tail).max() / np.abs(K).max())
             err_sum = float(np.abs((fitted - tail).sum(-1)).max() / np.abs(K.sum(-1)).max())
         else:                            # per group, relative to √(peak_jj peak_ii) of its kinds
@@ -809,11 +819,17 @@ TAIL_FIT = ((0.008, 0.02, 0.05), 16, 2e-3)
 #: with 16 the vertical deflection under a wheel came out 2.4e-4 low, with 24 4.9e-5 (the plain
 #: convolution 4.3e-5; metro track, 1e-4 s, tol 1e-4).
 TAIL_POLES_TWO_PLANES = 24
+#: ... and for a twist table of the two planes (response 'phi': the lateral loads' twist has the
+#: richer tail; with 24 poles no candidate fitted within 2e-3 on the metro train, with 48 the 20 ms
+#: candidate does, 1.1e-3, which makes the twist's convolution 3 times cheaper)
+TAIL_POLES_TWIST = 48
 
 
-def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float) -> Path:
-    """File of :func:`exp_tail_tables` for the table cached at ``table_path`` (beside it)."""
-    spec = json.dumps([[float(x) for x in np.atleast_1d(fine_s)], int(n_poles), float(max_fit_error)])
+def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float, tag: str = "") -> Path:
+    """File of :func:`exp_tail_tables` for the table cached at ``table_path`` (beside it); ``tag``:
+    a variant of the fit (the two planes')."""
+    spec = json.dumps([[float(x) for x in np.atleast_1d(fine_s)], int(n_poles), float(max_fit_error)]
+                      + ([tag] if tag else []))
     p = Path(table_path)
     return p.with_name(f"{p.stem}.tail-{hashlib.sha256(spec.encode()).hexdigest()[:12]}.npz")
 
@@ -836,11 +852,14 @@ def exp_tail_tables_cached(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int 
     fit takes a third of a second; loading it some milliseconds). Without a cache file, or if the
     folder is read-only, it is computed (and not saved)."""
     src = table.info.get("cache")
-    path = tail_cache_path(src, fine_s, n_poles, max_fit_error) if src else None
+    groups = class_kinds(table)
+    per_group = table.info.get("response") != "phi"
+    tag = "" if groups is None else f"kinds-v2-{'groups' if per_group else 'global'}"
+    path = tail_cache_path(src, fine_s, n_poles, max_fit_error, tag) if src else None
     if path is not None and path.exists():
         z = np.load(path)
         return int(z["fine"]), z["z"], z["hot"], json.loads(str(z["fit"]))
-    out = exp_tail_tables(table.K, table.dt, fine_s, n_poles, max_fit_error, class_kinds(table))
+    out = exp_tail_tables(table.K, table.dt, fine_s, n_poles, max_fit_error, groups, per_group)
     if path is not None:
         tmp = path.with_name(path.stem + ".tmp.npz")
         try:
@@ -877,7 +896,8 @@ class ExpTailConvolution(Convolution):
                  max_fit_error: float = TAIL_FIT[2]):
         super().__init__(table)
         if n_poles is None:
-            n_poles = TAIL_FIT[1] if class_kinds(table) is None else TAIL_POLES_TWO_PLANES
+            n_poles = (TAIL_FIT[1] if class_kinds(table) is None else
+                       TAIL_POLES_TWIST if table.info.get("response") == "phi" else TAIL_POLES_TWO_PLANES)
         K, mem, M = table.K, self.mem, table.M
         self.fine, z, self._hot, self.fit = exp_tail_tables_cached(table, fine_s, n_poles, max_fit_error)
         self._z = z
@@ -892,7 +912,10 @@ class ExpTailConvolution(Convolution):
         pair = np.full((self.n, counts.max()), -1)
         pair[self._recv, slot] = np.arange(npairs)
         used = pair >= 0
-        if not np.all(np.diag(table.pair_class) >= 0):
+        kinds = table.info.get("kinds") or []
+        receivers = [i for i in range(self.n) if not (table.info.get("response") == "phi" and kinds
+                                                      and kinds[i] == "lateral")]
+        if not np.all(np.diag(table.pair_class)[receivers] >= 0):
             raise ValueError("every wheel must keep its own kernel (pair_class[i, i] >= 0)")
         q = np.mod(table.source_offset[None, :] + np.arange(M)[:, None], M)          # (M, wheels)
         rows = self._cls[None, :] * M + q[:, self._src]                                # (M, pairs)
@@ -1015,8 +1038,8 @@ def table_key(track: Track, speed, wheel_positions, dt_target, tol, memory_s, n_
     if offsets is not None and np.any(np.asarray(offsets) != 0.0) or response != "contact":
         spec["offsets"] = [round(float(x), 12) for x in np.atleast_1d(offsets if offsets is not None else 0.0)]
         spec["response"] = response
-    if track3d is not None:
-        spec["track3d"], spec["kinds"] = repr(track3d), list(kinds) if kinds is not None else None
+    if track3d is not None:       # v3d: the two planes' tables (2: the twist received by the vertical channels only)
+        spec["track3d"], spec["kinds"], spec["v3d"] = repr(track3d), list(kinds) if kinds is not None else None, 2
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 

@@ -260,6 +260,8 @@ class TrackUnderTrain:
                                          offsets=offsets, **kw)
         self.roll_table = (greens.greens_table(self.track, self.speed, pos, dt, tol, mem, n_xi, cache=cache,
                                                f_max=f_max, offsets=offsets, response="phi", **kw) if roll else None)
+        if roll:
+            self.roll_table.info.setdefault("response", "phi")     # (a table cached before it was recorded)
         self.obs_table = greens.observation_table(self.track, self.x_obs, self.table.dt, tol, mem, cache=cache,
                                                   speed=self.speed)
         self.dt = self.table.dt
