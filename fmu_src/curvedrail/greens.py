@@ -820,9 +820,10 @@ TAIL_FIT = ((0.008, 0.02, 0.05), 16, 2e-3)
 #: convolution 4.3e-5; metro track, 1e-4 s, tol 1e-4).
 TAIL_POLES_TWO_PLANES = 24
 #: ... and for a twist table of the two planes (response 'phi': the lateral loads' twist has the
-#: richer tail; with 24 poles no candidate fitted within 2e-3 on the metro train, with 48 the 20 ms
-#: candidate does, 1.1e-3, which makes the twist's convolution 3 times cheaper)
-TAIL_POLES_TWIST = 48
+#: richer tail): on the metro train no candidate fitted within 2e-3 with 24 poles, the 20 ms one
+#: missed with 48 (2.2e-3) and fits with 64 (1.1e-3), which makes the twist's convolution about
+#: 2.6 times cheaper than the plain one
+TAIL_POLES_TWIST = 64
 
 
 def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float, tag: str = "") -> Path:
