@@ -205,10 +205,8 @@ def test_the_lateral_observation_point_against_the_moving_load_solution(params):
     # the fixed receiver (the same samples, 5e-4 s apart). Within 1 % of its peak (the Nyquist
     # truncation at 5e-4 s; measured 0.21 %). Its velocity and acceleration are the same backward
     # differences as obs.v, obs.a.
-    p = {**params, "lateral": 1, "obs.s": 0.3125}
-    for i in (2,):
-        p.pop(f"wheel.s0[{i}]", None)
-    p["wheel.s0[1]"] = -6.0
+    p = {**params, "lateral": 1, "obs.s": 0.3125, "wheel.s0[1]": -6.0}
+    del p["wheel.s0[2]"]
     tr = TrackUnderTrain(p, 1)
     tr.set_lateral_forces([FY[0]])
     tr.initialize([F[0]])

@@ -67,9 +67,11 @@ def car_passing_times(case: dict) -> np.ndarray:
     return (x_obs - (cases.front_position(case) - off)) / V
 
 
-def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict, reference=None) -> list[Path]:
+def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict, reference=None,
+                    bands_lateral=None) -> list[Path]:
     """acceleration.png, spectrum.png (with ``reference``, the constant-load levels in the same
-    bands, as a second curve), contact_forces.png in out_dir."""
+    bands, as a second curve), contact_forces.png in out_dir; lateral.png for the rail in both
+    planes (``bands_lateral``: the head's lateral acceleration in the run's bands)."""
     plt = _plt()
     out_dir = Path(out_dir)
     t = cols["time_s"]
@@ -142,15 +144,13 @@ def plot_simulation(out_dir: Path, cols: dict, summary: dict, bands, case: dict,
         plt.close(fig)
     # 4. the rail in both planes: lateral motion at the observation point and under the first wheel
     if "obs_ay_m_per_s2" in cols:
-        paths.append(_plot_lateral(plt, out_dir, cols, summary, bands, case))
+        paths.append(_plot_lateral(plt, out_dir, cols, bands_lateral, case))
     return paths
 
 
-def _plot_lateral(plt, out_dir: Path, cols: dict, summary: dict, bands, case: dict) -> Path:
+def _plot_lateral(plt, out_dir: Path, cols: dict, lat, case: dict) -> Path:
     """lateral.png: the rail head's lateral acceleration and displacement at the observation point
-    (and under wheel 1), and the acceleration's 1/3-octave bands over the pass-by."""
-    from .spectra import band_levels
-
+    (and under wheel 1), and ``lat``, the acceleration's 1/3-octave bands over the pass-by."""
     t = cols["time_s"]
     fig, ax = plt.subplots(3, 1, figsize=(10, 8.5))
     ax[0].plot(*envelope(t, cols["obs_ay_m_per_s2"]), lw=0.6)
@@ -163,10 +163,7 @@ def _plot_lateral(plt, out_dir: Path, cols: dict, summary: dict, bands, case: di
     ax[1].legend(fontsize=8)
     ax[1].set_ylabel("lateral displacement (mm)")
     ax[1].set_xlabel("time (s)")
-    if bands is not None and "passby_window_s" in summary:
-        dt = float(t[1] - t[0])
-        lat = band_levels(cols["obs_ay_m_per_s2"], 1.0 / dt, bands.bands, t_range_s=tuple(summary["passby_window_s"]),
-                          t0_s=float(t[0]))
+    if lat is not None:
         ok = np.isfinite(lat.level_dB)
         x = np.arange(ok.sum())
         ax[2].bar(x, lat.level_dB[ok], color="tab:orange")
@@ -202,8 +199,9 @@ class PlotJob:
     at :meth:`finish` in this process elsewhere and in daemonic processes (Dask's workers). A failure in the child cannot touch the caller's
     results; :meth:`finish` returns it as text."""
 
-    def __init__(self, out_dir: Path, cols: dict, summary: dict, bands, case: dict, reference=None):
-        self._args = (out_dir, cols, summary, bands, case, reference)
+    def __init__(self, out_dir: Path, cols: dict, summary: dict, bands, case: dict, reference=None,
+                 bands_lateral=None):
+        self._args = (out_dir, cols, summary, bands, case, reference, bands_lateral)
         self._t0 = time.perf_counter()
         self._proc = None
         self.wall_s = 0.0           #: from the start to the last plot (s)

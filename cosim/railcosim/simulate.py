@@ -327,7 +327,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     plots = None
     if histories:                                    # the plots beside the results (plots.PlotJob)
         from .plots import PlotJob
-        plots = PlotJob(out_dir, cols, summary, bands, case, reference)
+        plots = PlotJob(out_dir, cols, summary, bands, case, reference, bands_lateral)
     tick = time.perf_counter()
     if histories:
         write_results(out_dir, cols, csv)

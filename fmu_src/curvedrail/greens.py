@@ -327,10 +327,9 @@ def compute_greens(track: Track, speed: float, wheel_positions, dt_target: float
                 out -= Pi[r] @ Yi[:, r, :]
             for k, (c, p, msel, jl) in enumerate(where[key]):
                 H[c, p, msel] += out[jl, k]
-    vv = np.array([k_j == "vertical" and k_i == "vertical" for (*_, k_j, k_i) in classes])
-    if response == "contact" and shear_tail and shear_tail_applies(track, nw * df, dt) and vv.any():
-        H[vv] += _wheel_shear_tail(track.rail, [c for c, keep in zip(classes, vv) if keep], dx, dt, n_mem,
-                                   2.0 * np.pi * nw * df)[:, None, :]
+    if response == "contact" and shear_tail and shear_tail_applies(track, nw * df, dt) and vertical_only.any():
+        vv_classes = [c for c, keep in zip(classes, vertical_only) if keep]
+        H[vertical_only] += _wheel_shear_tail(track.rail, vv_classes, dx, dt, n_mem, 2.0 * np.pi * nw * df)[:, None, :]
     # Signs: a vertical channel's load is computed as an upward force and its response as w up, a
     # lateral channel's both outward, the twist as it is. Per downward force, down: the same number
     # (K is "m of downward deflection per N of downward force"); so the kernel's sign is

@@ -260,8 +260,6 @@ class TrackUnderTrain:
                                          offsets=offsets, **kw)
         self.roll_table = (greens.greens_table(self.track, self.speed, pos, dt, tol, mem, n_xi, cache=cache,
                                                f_max=f_max, offsets=offsets, response="phi", **kw) if roll else None)
-        if roll:
-            self.roll_table.info.setdefault("response", "phi")     # (a table cached before it was recorded)
         self.obs_table = greens.observation_table(self.track, self.x_obs, self.table.dt, tol, mem, cache=cache,
                                                   speed=self.speed)
         self.dt = self.table.dt
@@ -287,13 +285,9 @@ class TrackUnderTrain:
 
     def set_lateral_forces(self, Fy):
         """The lateral forces (N, outward at the top of the head) from now on, one per wheel."""
-        Fy = np.asarray(Fy, dtype=float)
+        Fy = self.check_forces(Fy, "Fy")
         if Fy.shape != (self.n,):
             raise v.ParameterError(f"Fy has {Fy.size} values: must have one per wheel ({self.n})")
-        bad = ~np.isfinite(Fy)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise v.ParameterError(f"Fy[{i + 1}] = {float(Fy[i])!r} is invalid: must be a finite force in N")
         self.Fy = Fy.copy()
 
     def _full(self, F) -> np.ndarray:
@@ -324,7 +318,8 @@ class TrackUnderTrain:
         self.v = np.zeros(self.n)   # quasi-static start
         return self.u
 
-    def check_forces(self, F) -> np.ndarray:
+    def check_forces(self, F, name: str = "F") -> np.ndarray:
+        """F as an array (N), or a ParameterError naming the first non-finite one, name[i]."""
         if type(F) is list and math.isfinite(sum(F)):     # the FMU's inputs: checked without numpy
             return np.array(F, dtype=float)
         F = np.asarray(F, dtype=float)
@@ -333,7 +328,7 @@ class TrackUnderTrain:
         bad = ~np.isfinite(F)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise v.ParameterError(f"F[{i + 1}] = {float(F[i])!r} is invalid: must be a finite force in N")
+            raise v.ParameterError(f"{name}[{i + 1}] = {float(F[i])!r} is invalid: must be a finite force in N")
         return F
 
     def substeps(self, h: float) -> int:
@@ -358,8 +353,8 @@ class TrackUnderTrain:
             observer.step(F)
             if roll is not None:
                 self.phi = roll.step(Ff)[:self.n]
-            for ob, Fo in zip(self.lateral_observers, (self.Fy, F)):
-                ob.step(Fo)
+            if self.lateral:
+                self._step_lateral_observers(F)
         self.u = self._split(u)
         self.v = (u - u_old)[:self.n] / self.dt
         self.time += h
