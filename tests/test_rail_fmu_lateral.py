@@ -129,6 +129,36 @@ def test_the_fmu_steps_the_engine_bit_for_bit_and_its_interface_holds(params, fm
     assert np.abs(pred - ref[-1, :2]).max() < 1e-9 * np.abs(ref[-1, :2]).max()
 
 
+def test_the_fmu_ships_every_table_it_reads(params, tmp_path, monkeypatch):
+    # The FMU's resources hold every table its engine reads (the contact and twist tables with
+    # their tail fits, the three observation tables), also when the build found them in the user
+    # cache: instantiated with an empty user cache, the FMU computes nothing. Reference: the
+    # files on disk. Nothing may be written, neither beside the shipped tables (a tail fit or a
+    # table computed at instantiation) nor in the user cache.
+    from pathlib import Path
+
+    from railcosim.build import build_rail_fmu
+    TrackUnderTrain({**params, "lateral": 1}, N)      # every table in the (module's) user cache first
+    path = build_rail_fmu(params, N, tmp_path, static_forces=F, lateral=True, static_lateral_forces=FY)
+    md, unzipped = read_model_description(path), extract(path, unzipdir=str(tmp_path / "x"))
+    greens_dir = Path(unzipped) / "resources" / "greens"
+    shipped = sorted(p.name for p in greens_dir.iterdir())
+    assert sum(".tail-" in n for n in shipped) == 2 and sum(n.startswith("obs-") for n in shipped) == 3
+    user = tmp_path / "empty_cache"
+    user.mkdir()
+    monkeypatch.setenv("CURVEDRAIL_CACHE", str(user))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="rail3d_cold")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.terminate()
+    s.freeInstance()
+    assert sorted(p.name for p in greens_dir.iterdir()) == shipped
+    assert list(user.rglob("*.npz")) == []
+
+
 def test_a_nan_lateral_force_is_discard_and_named(fmu):
     path, md, unzipped = fmu
     vr = {v.name: v.valueReference for v in md.modelVariables}

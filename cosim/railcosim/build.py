@@ -309,20 +309,18 @@ def build_rail_fmu(parameters: dict, n_wheels: int, out_dir: Path, static_forces
 
 def _greens_for(parameters: dict, n_wheels: int, folder: Path, roll: bool = False) -> Path:
     """Compute (or take from the user cache) the rail's Green's function tables for these
-    parameters and put them, with the fit of the kernels' tails, into ``folder`` (to ship in an
-    FMU's resources/greens)."""
-    from curvedrail.greens import TAIL_FIT, tail_cache_path
+    parameters and put them, with the fits of the kernels' tails, into ``folder`` (to ship in an
+    FMU's resources/greens): every table the engine reads (contact, twist, the observation
+    points'), so that the FMU computes nothing at instantiation."""
     from curvedrail.track_model import TrackUnderTrain
 
     model = TrackUnderTrain(parameters, n_wheels, cache_dirs=[folder, None], roll=roll)
-    for t in (model.table, model.obs_table, model.roll_table):   # copy what came from the user cache too
-        if t is None:
-            continue
-        src = Path(t.info["cache"])
-        tails = [x for x in (tail_cache_path(src, *TAIL_FIT),) if x.exists()]
-        for f in [src] + tails:
-            if f.parent != folder:
-                shutil.copy2(f, folder / f.name)
+    tables = [model.table, model.obs_table, model.roll_table] + [o.table for o in model.lateral_observers]
+    tails = [c.tail_file for c in (model.conv, model.roll_conv) if c is not None and c.tail_file is not None]
+    files = [Path(t.info["cache"]) for t in tables if t is not None] + [f for f in tails if f.exists()]
+    for f in files:                                   # copy what came from the user cache too
+        if f.parent != folder:
+            shutil.copy2(f, folder / f.name)
     return folder
 
 

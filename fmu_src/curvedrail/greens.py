@@ -846,16 +846,25 @@ def class_kinds(table: GreensTable):
     return out
 
 
+def tail_file(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int = TAIL_FIT[1], max_fit_error: float = TAIL_FIT[2]):
+    """The file that keeps :func:`exp_tail_tables` of the table (beside its cache file; a table
+    with both planes has its own variant of the fit), or None for a table without a cache file."""
+    src = table.info.get("cache")
+    if not src:
+        return None
+    tag = "" if class_kinds(table) is None else \
+        f"kinds-v2-{'groups' if table.info.get('response') != 'phi' else 'global'}"
+    return tail_cache_path(src, fine_s, n_poles, max_fit_error, tag)
+
+
 def exp_tail_tables_cached(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int = TAIL_FIT[1],
                            max_fit_error: float = TAIL_FIT[2]):
     """:func:`exp_tail_tables` of the table's kernels, kept beside the table's cache file (the
     fit takes a third of a second; loading it some milliseconds). Without a cache file, or if the
     folder is read-only, it is computed (and not saved)."""
-    src = table.info.get("cache")
     groups = class_kinds(table)
     per_group = table.info.get("response") != "phi"
-    tag = "" if groups is None else f"kinds-v2-{'groups' if per_group else 'global'}"
-    path = tail_cache_path(src, fine_s, n_poles, max_fit_error, tag) if src else None
+    path = tail_file(table, fine_s, n_poles, max_fit_error)
     if path is not None and path.exists():
         z = np.load(path)
         return int(z["fine"]), z["z"], z["hot"], json.loads(str(z["fit"]))
@@ -900,6 +909,7 @@ class ExpTailConvolution(Convolution):
                        TAIL_POLES_TWIST if table.info.get("response") == "phi" else TAIL_POLES_TWO_PLANES)
         K, mem, M = table.K, self.mem, table.M
         self.fine, z, self._hot, self.fit = exp_tail_tables_cached(table, fine_s, n_poles, max_fit_error)
+        self.tail_file = tail_file(table, fine_s, n_poles, max_fit_error)     # where the fit is kept
         self._z = z
         f, P = self.fine, len(z)
         Kf = K[:, :, :f].reshape(-1, f)
