@@ -96,6 +96,42 @@ def test_engine_in_both_planes_against_the_moving_load_solution(params):
     assert err.max() < 1e-2
 
 
+def test_twist_and_lateral_displacement_are_the_plain_convolution(params):
+    # The engine gathers phi[i] and uy[i] at the end of each step from the force history over the
+    # whole memory (greens.GatherOutput, kernels relabelled by the lattice position at the
+    # output). Reference: greens.Convolution, the plain convolution of the same tables, stepped
+    # one internal step at a time with the same forces (vertical forces varying, lateral ones
+    # changed between steps). Tolerance 1e-12 of the largest value: both are sums of the same
+    # ~1e3 products in another order (the gather's reassociated), so only their rounding may
+    # differ. The vertical u under the wheels comes from the tail-fitted convolution: against the
+    # plain one within 1e-3 of the largest (solver.tol, the truncation the tables are built to).
+    from curvedrail.greens import Convolution
+    tr = TrackUnderTrain({**params, "lateral": 1}, N)
+    tr.set_lateral_forces(FY)
+    tr.initialize(F)
+    ref, ref_phi = Convolution(tr.table), Convolution(tr.roll_table)
+    ref.preload(np.r_[F, FY])
+    ref_phi.preload(np.r_[F, FY])
+    rng = np.random.default_rng(7)
+    got, want = [], []
+    for block in range(40):
+        if block % 10 == 5:
+            tr.set_lateral_forces(FY * (1.0 + 0.5 * rng.standard_normal(N)))
+        F_w = F[:, None] * (1.0 + 0.05 * rng.standard_normal((N, 4)))
+        u = tr.step_sequence(F_w, wheel_major=True)
+        for j in range(4):
+            full = np.r_[F_w[:, j], tr.Fy]
+            r, r_phi = ref.step(full), ref_phi.step(full)
+        got.append(np.r_[tr.uy, tr.phi, u[-1]])
+        want.append(np.r_[r[N:], r_phi[:N], r[:N]])
+    got, want = np.array(got), np.array(want)
+    scale = np.abs(want).reshape(len(want), 3, N).max(axis=(0, 2))
+    err = np.abs(got - want).reshape(len(want), 3, N).max(axis=(0, 2)) / scale
+    print("uy, phi, u: error over the largest value", err)
+    assert err[0] < 1e-12 and err[1] < 1e-12
+    assert err[2] < 1e-3
+
+
 def test_the_fmu_steps_the_engine_bit_for_bit_and_its_interface_holds(params, fmu):
     # The FMU (fmpy) against TrackUnderTrain stepped directly with the same forces: u, uy, phi
     # equal to the bit. The interface model with the lateral forces held: u after the next step
@@ -130,8 +166,8 @@ def test_the_fmu_steps_the_engine_bit_for_bit_and_its_interface_holds(params, fm
 
 
 def test_the_fmu_ships_every_table_it_reads(params, tmp_path, monkeypatch):
-    # The FMU's resources hold every table its engine reads (the contact and twist tables with
-    # their tail fits, the three observation tables), also when the build found them in the user
+    # The FMU's resources hold every table its engine reads (the contact table with its tail fit,
+    # the twist table, the three observation tables), also when the build found them in the user
     # cache: instantiated with an empty user cache, the FMU computes nothing. Reference: the
     # files on disk. Nothing may be written, neither beside the shipped tables (a tail fit or a
     # table computed at instantiation) nor in the user cache.
@@ -143,7 +179,7 @@ def test_the_fmu_ships_every_table_it_reads(params, tmp_path, monkeypatch):
     md, unzipped = read_model_description(path), extract(path, unzipdir=str(tmp_path / "x"))
     greens_dir = Path(unzipped) / "resources" / "greens"
     shipped = sorted(p.name for p in greens_dir.iterdir())
-    assert sum(".tail-" in n for n in shipped) == 2 and sum(n.startswith("obs-") for n in shipped) == 3
+    assert sum(".tail-" in n for n in shipped) == 1 and sum(n.startswith("obs-") for n in shipped) == 3
     user = tmp_path / "empty_cache"
     user.mkdir()
     monkeypatch.setenv("CURVEDRAIL_CACHE", str(user))

@@ -316,8 +316,8 @@ def _greens_for(parameters: dict, n_wheels: int, folder: Path, roll: bool = Fals
 
     model = TrackUnderTrain(parameters, n_wheels, cache_dirs=[folder, None], roll=roll)
     tables = [model.table, model.obs_table, model.roll_table] + [o.table for o in model.lateral_observers]
-    tails = [c.tail_file for c in (model.conv, model.roll_conv) if c is not None and c.tail_file is not None]
-    files = [Path(t.info["cache"]) for t in tables if t is not None] + [f for f in tails if f.exists()]
+    tail = model.conv.tail_file
+    files = [Path(t.info["cache"]) for t in tables if t is not None] + ([tail] if tail is not None and tail.exists() else [])
     for f in files:                                   # copy what came from the user cache too
         if f.parent != folder:
             shutil.copy2(f, folder / f.name)

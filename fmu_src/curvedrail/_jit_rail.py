@@ -21,11 +21,18 @@ def exp_tail_step(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, t
     h .. h + fine − 1) and, with ``tail``, the exponential state Y (Y ← z Y + β F + Y_out, then
     Y_out ← −β z^mem F: the row of the step ``mem`` steps back, overwritten for ``mem`` steps
     ahead). Writes the displacement at the end of the step into u and returns the new head."""
-    n, S = rows.shape
+    return exp_tail_receivers(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, tail, u, 0, rows.shape[0])
+
+
+@njit(cache=True, nogil=True)
+def exp_tail_receivers(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, tail, u, i0, i1):
+    """exp_tail_step for the receivers i0 .. i1 − 1 only (they touch their own rows of buf, Y,
+    Y_out and u: two threads may step disjoint ranges at once); returns the new head."""
+    S = rows.shape[1]
     P = z.shape[0]
     width = hot.shape[1] if tail else fine
     acc = np.empty(hot.shape[1])        # Σ_s F_s row_s: [exact part | β F | −β z^mem F as (re, im) pairs]
-    for i in range(n):
+    for i in range(i0, i1):
         acc[:width] = 0.0
         for s in range(S):
             r = rows[i, s]
@@ -46,12 +53,30 @@ def exp_tail_step(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, t
                 ui += y.real
         u[i] = ui
     if h + 1 == fine:                   # shift the exact part back to column 0
-        for i in range(n):
+        for i in range(i0, i1):
             for m in range(fine):
                 buf[i, m] = buf[i, fine + m]
                 buf[i, fine + m] = 0.0
         return 0
     return h + 1
+
+
+@njit(cache=True, nogil=True)
+def conv_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_out, z, tail, i0, i1, u_seq):
+    """K = F_w.shape[1] steps of exp_tail_receivers (receivers i0 .. i1 − 1): source s's force
+    F_w[s, j] over step j, the convolution's steps k .. k + K − 1 (rows_all: table rows by step
+    mod M; Y_out by step mod mem); u after each step into u_seq[j] (K, n); returns the new head."""
+    n, K = F_w.shape
+    M = rows_all.shape[0]
+    mem = Y_out.shape[0]
+    F = np.empty(n)
+    for j in range(K):
+        for i in range(n):
+            F[i] = F_w[i, j]
+        kk = k + j
+        h = exp_tail_receivers(F, slot_src, rows_all[kk % M], hot, fine, zero_row, buf, h, Y, Y_out[kk % mem], z,
+                               tail, u_seq[j], i0, i1)
+    return h
 
 
 @njit(cache=True, nogil=True)
@@ -257,26 +282,17 @@ def interface_after_from(F_w, free, slot_src, rows, k, Kfine, self_slot, u_end, 
 
 
 @njit(cache=True, nogil=True)
-def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_out, z, tail,
-                  x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, u_seq, obs_u, heads, xk, Jk, bk):
-    """TrackUnderTrain.step_sequence with K = F_w.shape[1] steps of the convolution
-    (exp_tail_step) and the observer (observer_step) in one call: wheel i's force F_w[i, j] over
-    step j; the convolution's steps k .. k + K − 1 (rows_all: table rows by step mod M; Y_out by
-    step mod mem), the observer's steps obs_k .. (the wheels lo .. hi − 1 of its sorted table
-    coordinates x0 − c inside [2, xmax]: bisection as Observer.step; kinks xk, Jk, patch bk). Writes u after each step
-    into u_seq (K, n) and the observer's displacement after each into obs_u (K); returns the
-    heads of the exact part and of the observer's buffer in heads (2)."""
+def observer_sequence(F_w, x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, obs_u, xk, Jk, bk):
+    """K = F_w.shape[1] steps of the observer (observer_step), wheel i's force F_w[i, j] over step
+    j, its steps obs_k .. (the wheels lo .. hi − 1 of its sorted table coordinates x0 − c inside
+    [2, xmax]: bisection as Observer.step; kinks xk, Jk, patch bk); its displacement after each
+    into obs_u (K); returns the head of its buffer."""
     n, K = F_w.shape
-    M = rows_all.shape[0]
-    mem = Y_out.shape[0]
     omem = Kobs.shape[1]
     F = np.empty(n)
     for j in range(K):
         for i in range(n):
             F[i] = F_w[i, j]
-        kk = k + j
-        h = exp_tail_step(F, slot_src, rows_all[kk % M], hot, fine, zero_row, buf, h, Y, Y_out[kk % mem], z, tail,
-                          u_seq[j])
         c = dxdk * (obs_k + j + 0.5)
         lo = np.searchsorted(x0, 2.0 + c, side="left")
         hi = np.searchsorted(x0, xmax + c, side="right")
@@ -287,8 +303,58 @@ def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_
                 obs_buf[m] = obs_buf[omem + m]
                 obs_buf[omem + m] = 0.0
             obs_h = 0
-    heads[0] = h
-    heads[1] = obs_h
+    return obs_h
+
+
+@njit(cache=True, nogil=True)
+def step_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_out, z, tail, i0, i1,
+                  x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, u_seq, obs_u, heads, xk, Jk, bk):
+    """TrackUnderTrain.step_sequence's compiled part: conv_sequence of the receivers i0 .. i1 − 1
+    and observer_sequence of the first x0.size rows of F_w (the vertical forces) in one call;
+    the heads of the exact part and of the observer's buffer into heads (2)."""
+    heads[0] = conv_sequence(F_w, slot_src, rows_all, k, hot, fine, zero_row, buf, h, Y, Y_out, z, tail, i0, i1, u_seq)
+    heads[1] = observer_sequence(F_w[:x0.shape[0]], x0, order, dxdk, obs_k, xmax, Kobs, obs_buf, obs_h, obs_u, xk, Jk,
+                                 bk)
+
+
+@njit(cache=True, nogil=True)
+def history_push(F_w, H, p):
+    """ForceHistory.push: the forces F_w[:, j] of K steps, newest last, into the doubled ring
+    H (n, 2 mem) at decreasing positions; returns the newest's position p (H[:, p + m] is the
+    force m steps before the newest, m < mem)."""
+    n, K = F_w.shape
+    mem = H.shape[1] // 2
+    for j in range(K):
+        p = p - 1 if p > 0 else mem - 1
+        for i in range(n):
+            x = F_w[i, j]
+            H[i, p] = x
+            H[i, p + mem] = x
+    return p
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def gather(H, p, D, slot_src, slot_cls, offset, k, out):
+    """GatherOutput.value: out[i] = Σ_s Σ_m D[c, (ℓ_j + k) mod M, m] H[j, p + m] over receiver
+    i's slots (source j, class c; c < 0: unused), each sum over m one contiguous loop (its
+    terms reassociated, so that it vectorises: the sum's rounding, 1e-16 relative, is all it
+    changes)."""
+    nr, S = slot_src.shape
+    M, mem = D.shape[1], D.shape[2]
+    for i in range(nr):
+        acc = 0.0
+        for s in range(S):
+            c = slot_cls[i, s]
+            if c < 0:
+                continue
+            j = slot_src[i, s]
+            row = D[c, (offset[j] + k) % M]
+            hist = H[j, p:p + mem]
+            part = 0.0
+            for m in range(mem):
+                part += row[m] * hist[m]
+            acc += part
+        out[i] = acc
 
 
 def warm_up():
@@ -319,8 +385,17 @@ def warm_up():
                np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True, np.zeros((n, 2)))
     step_sequence(np.ones((n, 2)), np.zeros((n, S), dtype=np.int64), np.zeros((3, n, S), dtype=np.int64), 0, hot, f, 2,
                   np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
-                  np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True,
+                  np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True, 0, n,
                   np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), 0.5, 0, 7.0, np.zeros((10, 4)), np.zeros(8),
                   0, np.zeros((2, n)), np.zeros(2), np.zeros(2, dtype=np.int64), np.array([5.5]), np.zeros((1, 4)), 0.0)
     observer_step(np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), np.ones(2), 0.5, 0, 2,
                   np.zeros((10, 4)), np.zeros(8), 0, np.array([5.5]), np.zeros((1, 4)), 0.0)
+    conv_sequence(np.ones((n, 2)), np.zeros((n, S), dtype=np.int64), np.zeros((3, n, S), dtype=np.int64), 0, hot, f, 2,
+                  np.zeros((n, 2 * f)), 0, np.zeros((n, P), dtype=np.complex128),
+                  np.zeros((4, n, P), dtype=np.complex128), np.zeros(P, dtype=np.complex128), True, 0, n,
+                  np.zeros((2, n)))
+    observer_sequence(np.ones((n, 2)), np.array([5.0, 6.0]), np.array([1, 0], dtype=np.int64), 0.5, 0, 7.0,
+                      np.zeros((10, 4)), np.zeros(8), 0, np.zeros(2), np.array([5.5]), np.zeros((1, 4)), 0.0)
+    history_push(np.ones((n, 2)), np.zeros((n, 8)), 0)
+    gather(np.zeros((n, 8)), 1, np.zeros((1, 3, 4)), np.zeros((n, S), dtype=np.int64),
+           np.zeros((n, S), dtype=np.int64), np.zeros(n, dtype=np.int64), 5, np.zeros(n))

@@ -768,8 +768,7 @@ def exp_tail_tables(K: np.ndarray, dt: float, fine_s=(0.008, 0.02, 0.05), n_pole
     (compute_greens' two planes), each group's error relative to √(P_j P_i), P the peak of the
     self-kernels of its source's and of its receiver's kind (the truncation's scale), and the
     poles drawn from every group; with ``group_errors`` False the poles so, the error relative to
-    the peak kernel (the twist tables of the two planes: one output, whose vertical loads' share is
-    small)."""
+    the peak kernel."""
     mem = K.shape[-1]
     rows = K.reshape(-1, mem)
     row_groups = None if groups is None else np.repeat(np.asarray(groups, dtype=object), rows.shape[0] // K.shape[0])
@@ -818,11 +817,6 @@ TAIL_FIT = ((0.008, 0.02, 0.05), 16, 2e-3)
 #: with 16 the vertical deflection under a wheel came out 2.4e-4 low, with 24 4.9e-5 (the plain
 #: convolution 4.3e-5; metro track, 1e-4 s, tol 1e-4).
 TAIL_POLES_TWO_PLANES = 24
-#: ... and for a twist table of the two planes (response 'phi': the lateral loads' twist has the
-#: richer tail): on the metro train no candidate fitted within 2e-3 with 24 poles, the 20 ms one
-#: missed with 48 (2.2e-3) and fits with 64 (1.1e-3), which makes the twist's convolution about
-#: 2.6 times cheaper than the plain one
-TAIL_POLES_TWIST = 64
 
 
 def tail_cache_path(table_path, fine_s, n_poles: int, max_fit_error: float, tag: str = "") -> Path:
@@ -852,8 +846,7 @@ def tail_file(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int = TAIL_FIT[1]
     src = table.info.get("cache")
     if not src:
         return None
-    tag = "" if class_kinds(table) is None else \
-        f"kinds-v2-{'groups' if table.info.get('response') != 'phi' else 'global'}"
+    tag = "" if class_kinds(table) is None else "kinds-v2-groups"
     return tail_cache_path(src, fine_s, n_poles, max_fit_error, tag)
 
 
@@ -863,12 +856,11 @@ def exp_tail_tables_cached(table: GreensTable, fine_s=TAIL_FIT[0], n_poles: int 
     fit takes a third of a second; loading it some milliseconds). Without a cache file, or if the
     folder is read-only, it is computed (and not saved)."""
     groups = class_kinds(table)
-    per_group = table.info.get("response") != "phi"
     path = tail_file(table, fine_s, n_poles, max_fit_error)
     if path is not None and path.exists():
         z = np.load(path)
         return int(z["fine"]), z["z"], z["hot"], json.loads(str(z["fit"]))
-    out = exp_tail_tables(table.K, table.dt, fine_s, n_poles, max_fit_error, groups, per_group)
+    out = exp_tail_tables(table.K, table.dt, fine_s, n_poles, max_fit_error, groups)
     if path is not None:
         tmp = path.with_name(path.stem + ".tmp.npz")
         try:
@@ -905,8 +897,7 @@ class ExpTailConvolution(Convolution):
                  max_fit_error: float = TAIL_FIT[2]):
         super().__init__(table)
         if n_poles is None:
-            n_poles = (TAIL_FIT[1] if class_kinds(table) is None else
-                       TAIL_POLES_TWIST if table.info.get("response") == "phi" else TAIL_POLES_TWO_PLANES)
+            n_poles = TAIL_FIT[1] if class_kinds(table) is None else TAIL_POLES_TWO_PLANES
         K, mem, M = table.K, self.mem, table.M
         self.fine, z, self._hot, self.fit = exp_tail_tables_cached(table, fine_s, n_poles, max_fit_error)
         self.tail_file = tail_file(table, fine_s, n_poles, max_fit_error)     # where the fit is kept
@@ -922,10 +913,7 @@ class ExpTailConvolution(Convolution):
         pair = np.full((self.n, counts.max()), -1)
         pair[self._recv, slot] = np.arange(npairs)
         used = pair >= 0
-        kinds = table.info.get("kinds") or []
-        receivers = [i for i in range(self.n) if not (table.info.get("response") == "phi" and kinds
-                                                      and kinds[i] == "lateral")]
-        if not np.all(np.diag(table.pair_class)[receivers] >= 0):
+        if not np.all(np.diag(table.pair_class) >= 0):
             raise ValueError("every wheel must keep its own kernel (pair_class[i, i] >= 0)")
         q = np.mod(table.source_offset[None, :] + np.arange(M)[:, None], M)          # (M, wheels)
         rows = self._cls[None, :] * M + q[:, self._src]                                # (M, pairs)
@@ -987,14 +975,24 @@ class ExpTailConvolution(Convolution):
     #: step through the compiled kernel (curvedrail._jit_rail) when numba is there
     use_jit = True
 
+    @property
+    def active(self) -> int:
+        """The receivers 0 .. active − 1 that the compiled steps update (default: all; the
+        others' displacements are left stale, for receivers read by a GatherOutput instead)."""
+        return getattr(self, "_active", self.n)
+
+    @active.setter
+    def active(self, n: int):
+        self._active = int(n)
+
     def step(self, F) -> np.ndarray:
         F = np.asarray(F, dtype=float)
         if self.use_jit and (jit := _jit.kernels("_jit_rail")) is not None:
             k = self.k
-            u = np.empty(self.n)
-            self.head = jit.exp_tail_step(F, self._slot_src, self._rows[k % self.table.M], self._hot, self.fine,
-                                          len(self._hot) - 1, self.buffer, self.head, self.Y,
-                                          self.Y_out[k % self.mem], self._z, self._tail, u)
+            u = np.zeros(self.n)
+            self.head = jit.exp_tail_receivers(F, self._slot_src, self._rows[k % self.table.M], self._hot, self.fine,
+                                               len(self._hot) - 1, self.buffer, self.head, self.Y,
+                                               self.Y_out[k % self.mem], self._z, self._tail, u, 0, self.active)
             self.u = u
             self.k = k + 1
             return u
@@ -1035,6 +1033,82 @@ class ExpTailConvolution(Convolution):
         super().set_state(state)
         self.Y = np.array(state["Y"], dtype=complex, copy=True)
         self.Y_out = np.array(state["Y_out"], dtype=complex, copy=True)
+
+
+class ForceHistory:
+    """The forces of the last ``mem`` steps of every source (N), newest first in a contiguous
+    window (a doubled ring), for :class:`GatherOutput`."""
+
+    def __init__(self, n: int, mem: int):
+        self.H = np.zeros((n, 2 * mem))
+        self.mem = mem
+        self.p = 0                      # H[:, p + m]: the force m steps before the newest
+
+    def push(self, F_w):
+        """The forces F_w[:, j] (n, K) of K more steps, oldest first."""
+        F_w = np.ascontiguousarray(F_w, dtype=float)
+        if (jit := _jit.kernels("_jit_rail")) is not None:
+            self.p = jit.history_push(F_w, self.H, self.p)
+            return
+        mem = self.mem
+        for F in F_w.T:
+            self.p = self.p - 1 if self.p > 0 else mem - 1
+            self.H[:, self.p] = self.H[:, self.p + mem] = F
+
+    def preload(self, F):
+        """As if the forces F had acted for the whole memory."""
+        self.H[:] = np.asarray(F, dtype=float)[:, None]
+
+    def get_state(self) -> dict:
+        return {"H": self.H.copy(), "p": self.p}
+
+    def set_state(self, state: dict):
+        self.H = np.array(state["H"], dtype=float, copy=True)
+        self.p = int(state["p"])
+
+
+class GatherOutput:
+    """The displacement of some receivers of a table at the end of a step, summed from the force
+    history (:class:`ForceHistory`) over the whole memory: the plain convolution of
+    :class:`Convolution`, evaluated only when it is read (outputs that nothing inside a step
+    needs, such as the twist and the lateral displacement under the wheels),
+
+        u_i(k) = Σ_j Σ_{m < mem} K[c_ij, (ℓ_j + k − m) mod M, m] F_j(k − m),
+
+    with k the last step taken. The kernels are stored by the source's lattice position at the
+    output, D[c, q, m] = K[c, (q − m) mod M, m], so that each sum over m is contiguous."""
+
+    def __init__(self, table: GreensTable, receivers):
+        t = table
+        self.receivers = np.asarray(receivers, dtype=np.int64)
+        pc = t.pair_class[self.receivers]                                # (receivers, sources)
+        used = np.unique(pc[pc >= 0])
+        remap = np.full(t.K.shape[0], -1)
+        remap[used] = np.arange(len(used))
+        S = int((pc >= 0).sum(axis=1).max())
+        self.slot_src = np.zeros((len(self.receivers), S), dtype=np.int64)
+        self.slot_cls = np.full((len(self.receivers), S), -1, dtype=np.int64)
+        for r, row in enumerate(pc):
+            js = np.flatnonzero(row >= 0)
+            self.slot_src[r, :len(js)] = js
+            self.slot_cls[r, :len(js)] = remap[row[js]]
+        M, mem = t.M, t.memory
+        q, m = np.arange(M)[:, None], np.arange(mem)[None, :]
+        self.D = np.ascontiguousarray(t.K[used][:, (q - m) % M, m])      # (classes, M, mem)
+        self.offset = np.ascontiguousarray(t.source_offset, dtype=np.int64)
+        self.mem = mem
+
+    def value(self, history: ForceHistory, k: int) -> np.ndarray:
+        """The receivers' displacement at the end of step k (the newest in ``history``)."""
+        out = np.empty(len(self.receivers))
+        H, p = history.H, history.p
+        if (jit := _jit.kernels("_jit_rail")) is not None:
+            jit.gather(H, p, self.D, self.slot_src, self.slot_cls, self.offset, k, out)
+            return out
+        M = self.D.shape[1]
+        rows = self.D[np.maximum(self.slot_cls, 0), (self.offset[self.slot_src] + k) % M]   # (r, S, mem)
+        hist = H[self.slot_src, p:p + self.mem]
+        return np.where(self.slot_cls >= 0, (rows * hist).sum(axis=2), 0.0).sum(axis=1)
 
 
 def table_key(track: Track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max=None,

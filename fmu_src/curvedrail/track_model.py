@@ -266,7 +266,14 @@ class TrackUnderTrain:
         # exact for the first 8 ms (else 20 or 50 ms), damped exponentials beyond (falls back to the plain
         # convolution if the fit is worse than 2e-3 of the peak kernel; see ExpTailConvolution)
         self.conv = greens.ExpTailConvolution(self.table)
-        self.roll_conv = greens.ExpTailConvolution(self.roll_table) if roll else None
+        # the convolution steps the vertical channels (the coupling's); the twist and the lateral
+        # displacement under the wheels, read at the end of a step only, are gathered there from the
+        # force history over the whole memory (greens.GatherOutput: the plain convolution)
+        self.conv.active = self.n
+        self.gather_phi = greens.GatherOutput(self.roll_table, range(self.n)) if roll else None
+        self.gather_uy = greens.GatherOutput(self.table, range(self.n, 2 * self.n)) if self.lateral else None
+        self.history = (greens.ForceHistory(self.conv.n, max(self.table.memory, self.roll_table.memory))
+                        if roll else None)
         self.phi = np.zeros(self.n)
         self.Fy = np.zeros(self.n)
         self.uy = np.zeros(self.n)
@@ -295,12 +302,20 @@ class TrackUnderTrain:
         return np.concatenate([F, self.Fy]) if self.lateral else F
 
     def _split(self, u):
-        """The convolution's output per channel: (vertical u, lateral uy) under the wheels."""
-        n = self.n
-        if self.lateral:
-            self.uy = u[n:].copy()
-            return u[:n].copy()
-        return u
+        """The vertical displacements under the wheels of the convolution's output."""
+        return u[:self.n].copy() if self.lateral else u
+
+    def _gather(self, F_w=None):
+        """After a step: the forces F_w (channels, K) of its K internal steps into the history,
+        then the twist and (both planes) the lateral displacement under the wheels."""
+        if self.history is None:
+            return
+        if F_w is not None:
+            self.history.push(F_w)
+        k = self.conv.k - 1
+        self.phi = self.gather_phi.value(self.history, k)
+        if self.gather_uy is not None:
+            self.uy = self.gather_uy.value(self.history, k)
 
     def initialize(self, F0):
         """Start in the quasi-static state of the forces F0 (N) acting for the whole memory (and
@@ -311,9 +326,9 @@ class TrackUnderTrain:
         self.observer.preload(F0)
         for ob, Fo in zip(self.lateral_observers, (self.Fy, F0)):
             ob.preload(Fo)
-        if self.roll_conv is not None:
-            self.roll_conv.preload(self._full(F0))
-            self.phi = self.roll_conv.u[:self.n].copy()
+        if self.history is not None:
+            self.history.preload(self._full(F0))
+            self._gather()
         self.u = self._split(self.conv.u.copy())
         self.v = np.zeros(self.n)   # quasi-static start
         return self.u
@@ -345,16 +360,16 @@ class TrackUnderTrain:
     def step(self, h: float, F) -> np.ndarray:
         """Advance by h with the forces F (N) held constant; displacement under the wheels (m)."""
         F = self.check_forces(F)
-        conv, observer, roll = self.conv, self.observer, self.roll_conv
+        conv, observer = self.conv, self.observer
         Ff = self._full(F)
-        for _ in range(self.substeps(h)):
+        K = self.substeps(h)
+        for _ in range(K):
             u_old = conv.u
             u = conv.step(Ff)                     # a new array each step
             observer.step(F)
-            if roll is not None:
-                self.phi = roll.step(Ff)[:self.n]
             if self.lateral:
                 self._step_lateral_observers(F)
+        self._gather(np.repeat(Ff[:, None], K, axis=1) if self.history is not None else None)
         self.u = self._split(u)
         self.v = (u - u_old)[:self.n] / self.dt
         self.time += h
@@ -427,75 +442,86 @@ class TrackUnderTrain:
     def step_sequence(self, F_seq, fused: bool = True, wheel_major: bool = False) -> np.ndarray:
         """Advance by len(F_seq) internal steps, the forces F_seq[k] (N, shape (K, n)) held over
         step k; returns u at the end of every step (m, (K, n)) and obs_seq (u, v, a at the
-        observation point after every step, (K, 3)) in ``self.obs_seq``. ``fused``: the steps in
-        one call of the compiled kernel when it applies (no roll outputs), else one at a time.
-        ``wheel_major``: F_seq given as F_w[i, k] (n, K), the rail FMU's layout."""
+        observation point after every step, (K, 3)) in ``self.obs_seq`` (both planes: the lateral
+        ones in ``obs_lateral_seq``). ``fused``: the steps through the compiled kernels in a few
+        calls, else one at a time. ``wheel_major``: F_seq given as F_w[i, k] (n, K), the rail
+        FMU's layout."""
         F_seq = np.asarray(F_seq, dtype=float)
-        conv, observer, roll = self.conv, self.observer, self.roll_conv
-        if (fused and (roll is None or self.lateral) and conv.use_jit and observer.use_jit
-                and math.isfinite(F_seq.sum()) and (jit := _jit.kernels("_jit_rail")) is not None):
-            F_w = F_seq if wheel_major else F_seq.T
-            if self.lateral:            # the lateral forces held; the twist and the lateral observers beside
-                F_w = np.concatenate([F_w, np.repeat(self.Fy[:, None], F_w.shape[1], axis=1)])
-                seq = np.empty((F_w.shape[1], 3))
-                for k, F in enumerate(F_w.T):
-                    phi = roll.step(np.ascontiguousarray(F))
-                    seq[k] = self._step_lateral_observers(F[:self.n])
-                self.phi, self.obs_lateral_seq = phi[:self.n], seq
-            return self._step_sequence_jit(jit, np.ascontiguousarray(F_w))
-        if wheel_major:
-            F_seq = F_seq.T
-        u_seq, obs_seq = np.empty((len(F_seq), self.n)), np.empty((len(F_seq), 3))
-        lat_seq = np.empty((len(F_seq), 3))
-        for k, F in enumerate(F_seq):
-            F = self.check_forces(F)
-            Ff = self._full(F)
+        conv, observer = self.conv, self.observer
+        F_w = F_seq if wheel_major else F_seq.T
+        if self.lateral:                # the lateral forces held
+            F_w = np.concatenate([F_w, np.repeat(self.Fy[:, None], F_w.shape[1], axis=1)])
+        F_w = np.ascontiguousarray(F_w)
+        if (fused and conv.use_jit and observer.use_jit and math.isfinite(F_seq.sum())
+                and (jit := _jit.kernels("_jit_rail")) is not None):
+            return self._step_sequence_jit(jit, F_w)
+        K = F_w.shape[1]
+        u_seq, obs_seq, lat_seq = np.empty((K, self.n)), np.empty((K, 3)), np.empty((K, 3))
+        for k in range(K):
+            Ff = self.check_forces(F_w[:, k])
+            F = Ff[:self.n]
             u_old = conv.u
             u = conv.step(Ff)
             u_seq[k] = u[:self.n]
             observer.step(F)
             obs_seq[k] = observer.y
-            if roll is not None:
-                self.phi = roll.step(Ff)[:self.n]
             if self.lateral:
                 lat_seq[k] = self._step_lateral_observers(F)
         self.obs_lateral_seq = lat_seq if self.lateral else self.obs_lateral_seq
+        self._gather(F_w)
         self.u = self._split(u)
         self.v = (u - u_old)[:self.n] / self.dt
-        self.time += len(F_seq) * self.dt
+        self.time += K * self.dt
         self.obs_seq = obs_seq
         return u_seq
 
     def _step_sequence_jit(self, jit, F_w) -> np.ndarray:
-        """:meth:`step_sequence` in one call of the compiled kernel (_jit_rail.step_sequence: the
-        same steps of the convolution and the observer as one at a time); F_w wheel-major (n, K),
-        contiguous."""
+        """:meth:`step_sequence` through the compiled kernels (_jit_rail: the same steps of the
+        convolution and the observers as one at a time); F_w (channels, K), contiguous."""
         c, o = self.conv, self.observer
         K = F_w.shape[1]
-        u_seq, obs_u, heads = np.empty((K, c.n)), np.empty(K), np.zeros(2, np.int64)
+        u_seq, obs_u, heads = np.zeros((K, c.n)), np.empty(K), np.zeros(2, np.int64)
         u_prev = c.u
         jit.step_sequence(F_w, c._slot_src, c._rows, c.k, c._hot, c.fine, len(c._hot) - 1,
-                          c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, o._x0_arr, o._order, o._dxdk, o.k,
-                          float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads, o._xk, o._Jk,
-                          o._bk)
+                          c.buffer, c.head, c.Y, c.Y_out, c._z, c._tail, 0, c.active, o._x0_arr, o._order, o._dxdk,
+                          o.k, float(o.table.K.shape[0] - 3), o._K, o.buffer, o.head, u_seq, obs_u, heads, o._xk,
+                          o._Jk, o._bk)
         c.head, c.k = int(heads[0]), c.k + K
-        o.head, o.k = int(heads[1]), o.k + K
+        o.head = int(heads[1])
         c.u = u_seq[-1].copy()
         self.u = self._split(c.u)
-        # the observer's (u, v, a) after each step from its displacement history (Observer.values)
+        self.obs_seq = self._observer_values(o, obs_u)
+        if self.lateral:
+            n, seq = self.n, None
+            for ob, F_ob in zip(self.lateral_observers, (F_w[n:], F_w[:n])):     # from Fy, from F
+                ob_u = np.empty(K)
+                ob.head = jit.observer_sequence(F_ob, ob._x0_arr, ob._order, ob._dxdk, ob.k,
+                                                float(ob.table.K.shape[0] - 3), ob._K, ob.buffer, ob.head, ob_u,
+                                                ob._xk, ob._Jk, ob._bk)
+                vals = self._observer_values(ob, ob_u)
+                seq = vals if seq is None else seq + vals
+            self.obs_lateral_seq = seq
+        self._gather(F_w)
+        self.v = (c.u - (u_seq[-2] if K > 1 else u_prev))[:self.n] / self.dt
+        self.time += K * self.dt
+        return u_seq[:, :self.n] if self.lateral else u_seq
+
+    def _observer_values(self, o, obs_u) -> np.ndarray:
+        """(u, v, a) after each of the steps whose displacements obs_u the observer o has just
+        taken (Observer.values' differences, from its history); advances o.k and o.hist."""
+        K = len(obs_u)
         hist = np.empty(K + 3)
         hist[:3] = o.hist[2], o.hist[1], o.hist[0]
         hist[3:] = obs_u
         o.hist = (float(hist[-1]), float(hist[-2]), float(hist[-3]))
+        o.k += K
         dt = self.dt
         u0, u1, u2 = hist[3:], hist[2:-1], hist[1:-2]
-        obs = self.obs_seq = np.empty((K, 3))
+        obs = np.empty((K, 3))
         obs[:, 0] = u0
         obs[:, 1] = (u0 - u1) / dt
         obs[:, 2] = (u0 - 2.0 * u1 + u2) / dt ** 2
-        self.v = (c.u - (u_seq[-2] if K > 1 else u_prev))[:self.n] / self.dt
-        self.time += K * self.dt
-        return u_seq[:, :self.n] if self.lateral else u_seq
+        return obs
 
     def interface_substeps(self, steps: int, F_last) -> tuple[np.ndarray, np.ndarray]:
         """Affine model of the next ``steps`` internal steps under each wheel, exact for the
@@ -646,7 +672,7 @@ class TrackUnderTrain:
     def get_state(self) -> dict:
         return {"conv": self.conv.get_state(), "obs": self.observer.get_state(), "u": self.u.copy(),
                 "v": self.v.copy(), "time": self.time, "phi": self.phi.copy(),
-                "roll": self.roll_conv.get_state() if self.roll_conv is not None else None,
+                "history": self.history.get_state() if self.history is not None else None,
                 "Fy": self.Fy.copy(), "uy": self.uy.copy(),
                 "lateral_obs": [ob.get_state() for ob in self.lateral_observers]}
 
@@ -663,5 +689,5 @@ class TrackUnderTrain:
             self.uy = np.array(s["uy"], dtype=float, copy=True)
             for ob, st in zip(self.lateral_observers, s["lateral_obs"]):
                 ob.set_state(st)
-        if self.roll_conv is not None:
-            self.roll_conv.set_state(s["roll"])
+        if self.history is not None:
+            self.history.set_state(s["history"])
