@@ -10,10 +10,15 @@ front to rear; displacements, velocities and accelerations positive down, pitch 
               F_mean[i]              mean contact force over the last step (N)
               z_wheel[i]             wheel displacement (m)
               contact_lost[i]        1 if wheel i was out of contact during the last step, else 0
+              Fy[i]                  (built with lateral outputs) lateral force of wheel i on the rail head (N,
+                                     towards the outside of the curve): the quasi-static curving force
+                                     Q_i a_nc / g, a_nc = V^2 track.curvature - g track.cant / track.rail_distance
+                                     (curvedrail.curving), constant over the run
               car[k].a_carbody, car[k].a_pitch            carbody bounce (m/s2) and pitch (rad/s2) acceleration
               car[k].bogie[j].a, car[k].bogie[j].a_pitch  bogie bounce (m/s2) and pitch (rad/s2) acceleration
   parameters  car.*, bogie.*, wheelset.mass, wheel.radius, susp.*, contact.tread, gravity, speed, s_front,
               roughness.*, solver.h_max  (see curvedrail.train_model.TRAIN_PARAMETERS)
+              track.curvature, track.cant, track.rail_distance  (built with lateral outputs)
               coupling.substeps, rail_own.*  (built with substeps: the substep interface, and the
                                      rail's own-kernel table that replaces the C_rail_sub inputs)
 The number of cars and the default values come from MetroTrain.json in the resources folder
@@ -36,7 +41,8 @@ from curvedrail import _jit
 from curvedrail._validate import ParameterError
 from curvedrail.errors import CurvedRailError
 from curvedrail.track_model import own_compliance_lookup
-from curvedrail.train_model import TRAIN_PARAMETERS, TrainModel, metro_defaults
+from curvedrail.train_model import (CURVING_PARAMETERS, TRAIN_PARAMETERS, TrainModel, curving_defaults, curving_forces,
+                                    metro_defaults)
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "MetroTrain.json"
@@ -111,9 +117,40 @@ class MetroTrain(ModelSlave):
         for name, desc, lst, i in outs:
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=desc, getter=self._get(lst, i)))
+        self._register_curving(bool(cfg.get("lateral", False)), cfg.get("curving", {}))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
         self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
         _jit.kernels("_jit_vehicle")   # load the compiled contact kernel now (numba's start-up), not in a step
+
+    def _register_curving(self, lateral: bool, values: dict):
+        """Built with lateral outputs: the parameters CURVING_PARAMETERS (defaults from the build
+        config) and the outputs Fy[i], the quasi-static curving forces (set at the end of
+        initialisation; their start values from the defaults)."""
+        self.lateral = lateral
+        if not lateral:
+            return
+        self.p_curving = {**curving_defaults(), **values}
+        try:
+            Y = curving_forces(self.p, self.p_curving, self.n_cars).tolist()
+        except ParameterError:
+            Y = [0.0] * self.n
+        self._Fy = [float(x) for x in Y]
+        self.STATE = self.STATE + ("_Fy",)
+        for spec in CURVING_PARAMETERS:
+            def getter(name=spec.name):
+                return float(self.p_curving[name])
+
+            def setter(value, name=spec.name):
+                self.p_curving[name] = float(value)
+            self.register_variable(Real(spec.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                                        initial=Fmi2Initial.exact, description=f"{spec.description} ({spec.unit})",
+                                        getter=getter, setter=setter))
+        for i in range(self.n):
+            self.register_variable(Real(f"Fy[{i + 1}]", causality=Fmi2Causality.output,
+                                        variability=Fmi2Variability.continuous, initial=Fmi2Initial.exact,
+                                        description=f"Lateral force of wheel {i + 1} on the rail head, towards the "
+                                                    f"outside of the curve: the quasi-static curving force",
+                                        getter=self._get(self._Fy, i)))
 
     def _register_substep_variables(self, K):
         """The substep interface for a communication step of K internal steps of the rail (K from
@@ -248,6 +285,8 @@ class MetroTrain(ModelSlave):
                 raise ParameterError(f"coupling.substeps = {K!r} is invalid: must be 0 or {self.K_sub} (the FMU's build)")
             self._substeps = K
             self._own_table = self._check_own_table() if K else None
+            if self.lateral:
+                self._Fy[:] = curving_forces(self.model.params, self.p_curving, self.n_cars).tolist()
         except ParameterError as exc:
             self.log_error(f"invalid parameter: {exc}")
             raise

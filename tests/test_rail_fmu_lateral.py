@@ -264,6 +264,88 @@ def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypat
     assert err < 1e-2 and got.min() > 0
 
 
+@pytest.mark.parametrize("algorithm, substeps", [("gauss-seidel", 0), ("pipelined", 4)])
+def test_the_vehicle_fmu_drives_the_rail_with_its_curving_forces(tmp_path, monkeypatch, algorithm, substeps):
+    # The vehicle FMU built with lateral outputs gives Fy[i] = Q a_nc / g, the hand calculation
+    # with the static wheel load Q = axle load / 2 (70 kN) and a_nc = V²/R − g h_t/s, to 1e-9. The
+    # master wires them to the rail's Fy[i]: with a vehicle built for a cant of 0.05 m and a rail
+    # built for none (its Fy start values are the forces without cant), the rail head's lateral
+    # displacement under the wheels at the end is the moving-load solution for the vehicle's
+    # forces, not the rail's start values (1 % of the largest, as the test above; the two
+    # references differ by two thirds of the larger). Both masters: Gauss-Seidel (generic connections) and
+    # pipelined with substeps (the lateral forces sent with the vertical ones).
+    import copy
+    import shutil
+
+    from fmpy import read_model_description as rmd
+    from railcosim import cases
+    from railcosim.build import build_vehicle_fmu, rail_parameters_from_case
+    from railcosim.simulate import ensure_fmus, run_simulation
+    from curvedrail.vehicle import VehicleModel
+
+    monkeypatch.setenv("CURVEDRAIL_CACHE", str(tmp_path / "greens"))
+    case = cases.load_case("metro_r400")
+    case["train"].update({"cars": "T", "front_position_m": -1.0})
+    case["simulation"].update({"dt_s": 5e-4, "duration_s": 0.1, "substeps": substeps, "algorithm": algorithm})
+    case["fmu"] = {"lateral": True}
+    canted = copy.deepcopy(case)
+    canted["track"]["cant_m"] = 0.05
+    fmu_dir = tmp_path / "fmus"
+    ensure_fmus(case, fmu_dir)                       # the rail (and a vehicle) for no cant
+    import zipfile
+    with zipfile.ZipFile(fmu_dir / "CurvedRailCosim.ssp") as z:  # the SSP archive wires them too
+        ssd = z.read("SystemStructure.ssd").decode()
+    assert all(f'startConnector="Fy[{i}]" endElement="rail" endConnector="Fy[{i}]"' in ssd for i in range(1, 5))
+    other = build_vehicle_fmu(canted, tmp_path / "canted")
+    shutil.copy2(other, fmu_dir / "MetroTrain.fmu")  # the vehicle for 0.05 m of cant
+    V, R, g, s_rail = case["train"]["speed_m_per_s"], 400.0, 9.81, 1.5
+    a_nc = {0.0: V * V / R, 0.05: V * V / R - g * 0.05 / s_rail}
+    hand = {h: 140e3 / 2 * a / g for h, a in a_nc.items()}
+    start = {v.name: float(v.start) for v in rmd(fmu_dir / "MetroTrain.fmu").modelVariables if v.name.startswith("Fy[")}
+    assert len(start) == 4 and all(abs(x - hand[0.05]) < 1e-9 * hand[0.05] for x in start.values())
+    res = run_simulation(case, tmp_path / "out", progress=False, fmu_dir=fmu_dir)
+    assert res.report.error is None
+    c = res.columns
+    model = VehicleModel(cases.train_from(case))
+    P, offs = model.static_wheel_loads(), np.asarray(model.wheel_offsets_m)
+    t3 = track3d_from_parameters(rail_parameters_from_case(case, -1.0 - offs))
+    pos = -1.0 - offs + V * c["time_s"][-1]
+    got = np.array([c[f"uy_rail_{i + 1}_m"][-1] for i in range(len(P))])
+    lat = np.array([_passing(t3, V, x, [(x - pj, 1.0) for pj in pos], "lateral", "lateral") for x in pos])
+    vert = np.array([_passing(t3, V, x, [(x - pj, Pj) for pj, Pj in zip(pos, P)], "force", "lateral") for x in pos])
+    ref = {h: lat * Y - vert for h, Y in hand.items()}
+    err = {h: np.abs(got - r).max() / np.abs(r).max() for h, r in ref.items()}
+    print(algorithm, "uy", got, "references (cant 0.05, 0)", ref[0.05], ref[0.0], "errors", err)
+    assert err[0.05] < 1e-2 and err[0.0] > 0.3
+
+
+def test_the_lateral_kernels_keep_the_whole_lateral_shear_kink(params):
+    # Under a lateral force the slope of the head's lateral deflection jumps by 1/(k_y G A) at
+    # the load (the lateral shear force jumps by the force; the twist of its height is smooth,
+    # warping): closed form. The lateral observation kernels hold it as their kinks at the load
+    # (r = 0 and, for the lag-0 kernel, r = V δt/2): the slope jumps summed over the lags within
+    # 1e-3 of −1/(k_y G A) (the vertical kernels' tolerance, docs/kinks.md; the quadrature alone
+    # keeps half, −0.51 of it here; the sum reaches −0.9991). The support kinks keep the 3D
+    # solution's values below the Nyquist frequency: lags 1 on within 5 % of the kernels without
+    # the part above it (their lag-0 share moves with the lag-0 kernel by V δt/2).
+    from curvedrail.greens import compute_observation, lateral_shear_rail
+    tr = TrackUnderTrain({**params, "lateral": 1}, N)
+    tab = tr.lateral_observers[0].table                          # lateral force -> lateral head
+    rail = lateral_shear_rail(tr.track3d)
+    J0 = 1.0 / (rail.shear_coef * rail.G * rail.A)
+    near = np.abs(tab.kink_r) < 0.5 * tab.dr
+    total = tab.kink_J[near].sum()
+    half = compute_observation(tr.track, tab.x_obs, tr.dt, params["solver.tol"], params["solver.memory"],
+                               speed=tr.speed, track3d=tr.track3d, load="lateral", response="lateral", shear_kink=False)
+    total_half = half.kink_J[np.abs(half.kink_r) < 0.5 * half.dr].sum()
+    print("kink at the load / (1/(k_y G A)):", total / J0, "without the part above Nyquist:", total_half / J0)
+    assert abs(total / J0 + 1.0) < 1e-3
+    sup = np.abs(tab.kink_r) > tab.dr
+    m = min(tab.K.shape[1], half.K.shape[1])
+    a, b = tab.kink_J[sup, 1:m].sum(axis=1), half.kink_J[np.abs(half.kink_r) > half.dr, 1:m].sum(axis=1)
+    assert np.abs(a - b).max() < 0.05 * np.abs(b).max()
+
+
 def test_the_lateral_observation_point_against_the_moving_load_solution(params):
     # The rail head's lateral displacement at the observation point (obs.uy: the lateral
     # observers' kernels from the 3D Bloch waves, lateral and vertical loads) for one wheel with

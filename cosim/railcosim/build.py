@@ -510,8 +510,14 @@ def build_vehicle_fmu(case: dict, out_dir: Path, stop_time: float = 1.0) -> Path
     # step, not directly at one instant: no direct feedthrough.
     units = vehicle_units(n_cars, K)
     units.update(own_table_units("rail_own", 4 * n_cars, M, K))
-    return build_fmu("MetroTrain", {"n_cars": n_cars, "parameters": p, "substeps": K, "own_table_rows": M}, out_dir,
-                     units, True, extra, {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt})
+    config = {"n_cars": n_cars, "parameters": p, "substeps": K, "own_table_rows": M}
+    if lateral_of(case):             # the lateral outputs Fy[i]: the quasi-static curving forces
+        from curvedrail.train_model import CURVING_PARAMETERS
+        config.update({"lateral": True, "curving": curving_parameters(case)})
+        units.update({spec.name: spec.unit for spec in CURVING_PARAMETERS})
+        units.update({f"Fy[{i}]": "N" for i in range(1, 4 * n_cars + 1)})
+    return build_fmu("MetroTrain", config, out_dir, units, True, extra,
+                     {"startTime": 0.0, "stopTime": stop_time, "stepSize": dt})
 
 
 def substeps_of(case: dict) -> int:
@@ -533,15 +539,25 @@ def lateral_of(case: dict) -> bool:
     return value
 
 
+def curving_parameters(case: dict) -> dict:
+    """The vehicle FMU's curving parameters (curvedrail.train_model.CURVING_PARAMETERS) of a case:
+    the curvature of its track, ``[track] cant_m`` (default 0) and ``rail_distance_m`` (1.5)."""
+    t = case.get("track", {})
+    R = cases.track_from(case).radius
+    return {"track.curvature": 0.0 if math.isinf(R) else 1.0 / R, "track.cant": float(t.get("cant_m", 0.0)),
+            "track.rail_distance": float(t.get("rail_distance_m", 1.5))}
+
+
 def curving_forces(case: dict, static_loads):
     """(Y_i in N, a_nc in m/s², cant deficiency in m): the quasi-static lateral force of each
     wheel on the rail (curvedrail.curving: Y_i = Q_i a_nc/g, a_nc = V²/R − g h_t/s) from the
     case's speed, radius, ``[track] cant_m`` (default 0) and ``rail_distance_m`` (default 1.5)."""
     from curvedrail import curving
-    t = case.get("track", {})
-    R = cases.track_from(case).radius
+    c = curving_parameters(case)
+    k = c["track.curvature"]
+    R = math.inf if k == 0.0 else 1.0 / k
     V = float(case.get("train", {}).get("speed_m_per_s", 50 / 3.6))
-    h, s = float(t.get("cant_m", 0.0)), float(t.get("rail_distance_m", 1.5))
+    h, s = c["track.cant"], c["track.rail_distance"]
     return (curving.quasi_static_lateral_forces(static_loads, V, R, h, s), curving.non_compensated_acceleration(V, R, h, s),
             curving.cant_deficiency(V, R, h, s))
 

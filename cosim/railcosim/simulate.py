@@ -84,6 +84,14 @@ def connections(rail: Slave, vehicle: Slave, n: int, interface: bool, mapping: d
     return con
 
 
+def lateral_connections(rail: Slave, vehicle: Slave, n: int) -> list[Connection]:
+    """Both planes: the vehicle's Fy[i] -> the rail's Fy[i] (lateral forces on the rail head), when
+    both FMUs have them (else none: the rail keeps its Fy start values)."""
+    if "Fy[1]" in rail.vrs and "Fy[1]" in vehicle.vrs:
+        return [Connection("vehicle", f"Fy[{i}]", "rail", f"Fy[{i}]") for i in range(1, n + 1)]
+    return []
+
+
 def vehicle_has_substeps(vehicle: Slave, K: int) -> bool:
     var = vehicle.variables.get("coupling.substeps")
     return var is not None and f"F_sub[1,{K}]" in vehicle.vrs and f"C_rail_sub[1,{K},{K}]" in vehicle.vrs
@@ -185,7 +193,9 @@ def _pipelined_substep_master(rail, vehicle, n, K, con, h, params):
         rail.terminate()
         raise cases.ParameterError(f"simulation.algorithm = 'pipelined' with simulation.substeps = {K} is invalid with "
                                    f"this rail FMU: it has no u_next[i], u_free_sub_next, C_sub_next")
-    roles = {"F_veh": [f"F_sub[{i},{k}]" for i in W for k in Ks], "F_rail": [f"F_sub[{i},{k}]" for i in W for k in Ks],
+    lat = [(c.src_var, c.dst_var) for c in con if c.dst_var.startswith("Fy[")]     # sent with the forces
+    roles = {"F_veh": [f"F_sub[{i},{k}]" for i in W for k in Ks] + [a for a, _ in lat],
+             "F_rail": [f"F_sub[{i},{k}]" for i in W for k in Ks] + [b for _, b in lat],
              "veh_in": names("u_rail", "u_rail_free_sub", "C_rail_sub"),
              "early": names("u_next", "u_free_sub_next", "C_sub_next")[:n * (K + 1)],
              "C_next": names("u_next", "u_free_sub_next", "C_sub_next")[n * (K + 1):],
@@ -266,6 +276,7 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
         rail = Slave.load("rail", paths["rail"], unpack["rail"])
     n = _n_wheels(rail)
     con = substep_connections(n, K) if K else connections(rail, vehicle, n, use_interface, mapping)
+    con += lateral_connections(rail, vehicle, n)
     params = vehicle_substep_parameters(vehicle, dt_rail) if use_interface else {}
     if K:
         params = {"rail": {"coupling.substeps": K},

@@ -89,6 +89,9 @@ def coupling(vehicle_md, n_wheels: int, rail_md=None) -> list[tuple[str, str, st
         out += [("vehicle", f"{force}[{i}]", "rail", f"F[{i}]"),
                 ("rail", f"u[{i}]", "vehicle", f"u_rail[{i}]"),
                 ("rail", f"v[{i}]", "vehicle", f"v_rail[{i}]")]
+    rail_names = {v.name for v in rail_md.modelVariables} if rail_md is not None else set()
+    if "Fy[1]" in names and "Fy[1]" in rail_names:       # both planes: the lateral forces on the rail head
+        out += [("vehicle", f"Fy[{i}]", "rail", f"Fy[{i}]") for i in range(1, n_wheels + 1)]
     return out
 
 

@@ -29,15 +29,17 @@ from . import _validate as v
 G = 9.81
 
 
-def non_compensated_acceleration(speed: float, radius: float, cant: float = 0.0, rail_distance: float = 1.5) -> float:
+def non_compensated_acceleration(speed: float, radius: float, cant: float = 0.0, rail_distance: float = 1.5,
+                                 gravity: float = G) -> float:
     """a_nc (m/s²) = V²/R − g h_t/s: speed (m/s), radius (m, signed: negative bends the other way;
-    inf for straight track), cant h_t (m), rail_distance s (m, between the contact points)."""
+    inf for straight track), cant h_t (m), rail_distance s (m, between the contact points),
+    gravity g (m/s²)."""
     V = v.nonnegative("speed_m_per_s", speed)
     s = v.positive("track.rail_distance_m", rail_distance)
     h = v.finite("track.cant_m", cant)
     R = float(radius)
     curv = 0.0 if math.isinf(R) else 1.0 / R
-    return V * V * curv - G * h / s
+    return V * V * curv - gravity * h / s
 
 
 def cant_deficiency(speed: float, radius: float, cant: float = 0.0, rail_distance: float = 1.5) -> float:
@@ -46,8 +48,8 @@ def cant_deficiency(speed: float, radius: float, cant: float = 0.0, rail_distanc
 
 
 def quasi_static_lateral_forces(static_loads, speed: float, radius: float, cant: float = 0.0,
-                                rail_distance: float = 1.5) -> np.ndarray:
+                                rail_distance: float = 1.5, gravity: float = G) -> np.ndarray:
     """Y_i = Q_i a_nc / g (N, positive towards the outside of the curve) for the static wheel
     loads Q_i (N)."""
     Q = np.asarray(static_loads, dtype=float)
-    return Q * non_compensated_acceleration(speed, radius, cant, rail_distance) / G
+    return Q * non_compensated_acceleration(speed, radius, cant, rail_distance, gravity) / gravity

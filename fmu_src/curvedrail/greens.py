@@ -1342,11 +1342,14 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
                                "Green's functions: use a Kelvin or Zener pad")
     d = track.spacing
     conj = {"force": "w", "lateral": "lateral", "w": "force"}
+    kink_rail = track.rail                 # whose shear waves carry the kernels' part above the quadrature
     if track3d is not None:
         if load not in ("force", "lateral") or response not in ("w", "lateral"):
             raise v.ParameterError(f"load, response = {load!r}, {response!r} is invalid: must be 'force' or 'lateral', "
                                    f"'w' or 'lateral'")
-        if (load, response) != ("force", "w"):
+        if (load, response) == ("lateral", "lateral"):
+            kink_rail = lateral_shear_rail(track3d)
+        elif (load, response) != ("force", "w"):
             shear_kink = False
     L = _prune_length(track if track3d is None else track3d, tol)
     dr = d / n_per_bay
@@ -1361,7 +1364,8 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     df = 1.0 / (3.0 * n_mem * dt)
     nw = int(math.ceil((0.5 / dt if f_max is None else v.positive("f_max_Hz", f_max)) / df))
     f_top = nw * df
-    shear_kink = shear_kink and shear_tail_applies(track, f_top, dt)
+    shear_kink = shear_kink and (shear_tail_applies(track, f_top, dt) if kink_rail is track.rail else
+                                 lateral_kink_applies(track3d, f_top))
     if shear_kink:                   # the quadrature goes on over the blend band above f_top
         nw = int(math.ceil(f_top * BLEND_TO / df))
     f = (np.arange(nw) + 0.5) * df
@@ -1369,6 +1373,9 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     K = np.zeros((len(r_all), n_mem))
     K0 = np.zeros(len(r_all))                                   # lag 0 with the load at the step's end
     w_q = 2.0 * np.pi * f_top * BLEND_FROM                      # where the blend starts
+    w_top = 2.0 * np.pi * f_top
+    near = np.abs(rk) < 0.5 * dr                                # the kinks at the load (r = 0, V δt/2)
+    support_rows = len(r) + np.flatnonzero(np.repeat(~near, 5))  # the other kinks' ε-stencils in r_all
     w_b = 2.0 * np.pi * nw * df                                 # where it ends
     # the sign: per downward force, down, is the same number as per upward, up; with one vertical
     # and one lateral quantity (outward both ways) it changes
@@ -1385,17 +1392,23 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
         H0 = (pt.receptance(x_obs - r_all + shift, x_obs) if track3d is None else
               sign * pt.receptance(x_obs - r_all + shift, x_obs, conj[response], conj[load])) if shift else None
         if shear_kink:
-            H = _blend_into_shear_waves(track.rail, H, w, r_all, w_q, w_b)
+            if kink_rail is not track.rail and w[-1] > w_top:
+                # above f_top the 3D Bloch solution is not continuous across a support to the
+                # precision of the kinks' ε-stencils (a jump of 0.4 % at 5 kHz, 10 % at 8 kHz):
+                # the stencils of the support kinks take the shear waves alone there
+                hi = w > w_top
+                H[np.ix_(hi, support_rows)] = _shear_waves(kink_rail, w[hi], r_all[support_rows])
+            H = _blend_into_shear_waves(kink_rail, H, w, r_all, w_q, w_b)
             if shift:
-                H0 = _blend_into_shear_waves(track.rail, H0, w, r_all - shift, w_q, w_b)
+                H0 = _blend_into_shear_waves(kink_rail, H0, w, r_all - shift, w_q, w_b)
         K += np.real(H.T @ (np.exp(1j * np.outer(w, m * dt)) * Z[:, None]))
         if shift:
             K0 += np.real(H0.T @ Z)
     if shear_kink:            # the shear waves alone above w_b (_shear_wave_lags)
-        sw = _shear_wave_lags(track.rail, r_all, dt, w_b)
+        sw = _shear_wave_lags(kink_rail, r_all, dt, w_b)
         K[:, :sw.shape[1]] += sw
         if shift:
-            K0 += _shear_wave_lags(track.rail, r_all - shift, dt, w_b, lag0_only=True)
+            K0 += _shear_wave_lags(kink_rail, r_all - shift, dt, w_b, lag0_only=True)
     if shift:
         K[:, 0] = K0
     # Taper over the outer metre of the influence range, so that a wheel entering or leaving it
@@ -1521,6 +1534,29 @@ class Observer:
         self.hist = tuple(float(x) for x in state["hist"])
 
 
+#: The lateral observation kernels' part above the quadrature (compute_observation, load and
+#: response 'lateral'): the lateral beam's shear waves (lateral_shear_rail), keyed by this version.
+LATERAL_KINK_VERSION = 2
+
+
+def lateral_shear_rail(track3d):
+    """The rail whose shear waves (field.shear_waves) are the lateral beam's: shear coefficient
+    k_y and I_lat in place of k_s and I (the head's lateral kink under a lateral force,
+    1/(k_y G A); the twist of the force's height is smooth there, warping)."""
+    from dataclasses import replace
+    r = track3d.track.rail
+    return replace(r, shear_coef=track3d.section.shear_coef, I=r.I_lat)
+
+
+def lateral_kink_applies(track3d, f_top: float) -> bool:
+    """Whether the lateral shear waves may carry the lateral kernels above f_top (Hz): the
+    fasteners' lateral element softer there than their impedance, |k_y(ω)|/ω < Z_y."""
+    w = 2.0 * np.pi * f_top
+    Z = shear_wave_constants(lateral_shear_rail(track3d))[1]
+    ky = complex(np.atleast_1d(track3d.support.lateral.stiffness(np.array([w])))[0])
+    return abs(ky) / w < Z
+
+
 def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None, track3d=None, load="force",
                     response="w") -> str:
     """Cache key of an observation table: it depends on x_obs only through its place in the bay."""
@@ -1531,6 +1567,8 @@ def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None, track3d=
         spec["speed"] = float(speed)
     if track3d is not None:
         spec.update({"track3d": repr(track3d), "load": load, "response": response})
+        if (load, response) == ("lateral", "lateral"):
+            spec["lateral_kink"] = LATERAL_KINK_VERSION
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 

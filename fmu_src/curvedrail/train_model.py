@@ -135,6 +135,33 @@ def _check(spec: ParamSpec, value):
     return x
 
 
+#: The vehicle FMU built with lateral outputs (``[fmu] lateral``): the curve and its cant, from
+#: which it gives the quasi-static curving force of each wheel (curvedrail.curving).
+CURVING_PARAMETERS = (
+    ParamSpec("track.curvature", "1/m", "Curvature 1/R of the curve (0: straight), as the rail FMU's track.curvature",
+              ("range", -0.1, 0.1)),
+    ParamSpec("track.cant", "m", "Cant h_t: height of the outer rail over the inner one", ("range", -0.2, 0.2)),
+    ParamSpec("track.rail_distance", "m", "Distance between the contact points of the two rails", ("pos",)),
+)
+
+
+def curving_defaults() -> dict:
+    """CURVING_PARAMETERS of the metro case: R = 400 m, no cant, 1.5 m between the contact points."""
+    return {"track.curvature": 1.0 / 400.0, "track.cant": 0.0, "track.rail_distance": 1.5}
+
+
+def curving_forces(params: dict, curving: dict, n_cars: int) -> np.ndarray:
+    """Y_i = Q_i a_nc / g (N, outward) for every wheel: the static wheel loads Q_i of the train of
+    validated ``params`` and a_nc = V² κ − g h_t / s from ``curving`` (CURVING_PARAMETERS, checked
+    here) and the train's speed and gravity (curvedrail.curving)."""
+    from . import curving as cv
+    c = {spec.name: _check(spec, curving[spec.name]) for spec in CURVING_PARAMETERS}
+    k = c["track.curvature"]
+    Q = TrainModel(params, n_cars).static_wheel_loads()
+    return cv.quasi_static_lateral_forces(Q, params["speed"], math.inf if k == 0.0 else 1.0 / k, c["track.cant"],
+                                          c["track.rail_distance"], gravity=params["gravity"])
+
+
 def validate(params: dict) -> dict:
     """Complete, validated parameter dict (defaults filled in); unknown names are errors."""
     unknown = sorted(set(params) - set(PARAMETER_NAMES))
