@@ -221,10 +221,11 @@ FLAGS = {
     "moving-load": ["--speed", "--load", "--receiver", "--f-max", "--train", "--lateral-load"],
     "build-fmus": ["--no-greens", "--form"],
     "simulate": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress", "--form", "--csv"],
-    "demo": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress", "--form", "--csv"],
+    "demo": ["--algorithm", "--step", "--substeps", "--duration", "--record-every", "--no-progress", "--form", "--csv",
+             "--lateral"],
     "sweep": ["--algorithm", "--step", "--duration", "--record-every", "--workers", "--no-progress", "--sweep"],
 }
-SWITCHES = {"--train", "--no-progress", "--no-greens", "--csv"}
+SWITCHES = {"--train", "--no-progress", "--no-greens", "--csv", "--lateral"}
 WORDS = {"--form": ["x", "Force"], "--load@receptance": ["push", "x"], "--response": ["psi", "x", ""], "--algorithm": ["x", "Jacobi", "nan"], "--load-position": ["nan", "top", "-1", "1e9"]}
 
 
@@ -431,6 +432,17 @@ def test_demo_duration_nan(tmp_path):
     line = _one_line(tmp_path, ["demo", "--out", "demo", "--duration", "nan"])
     assert line == "curvedrail demo: error: --duration = nan is invalid: must be a finite number > 0"
     assert not (tmp_path / "demo").exists()
+
+
+def test_demo_lateral_runs_the_shipped_case_in_both_planes(tmp_path):
+    # `curvedrail demo --lateral` checks (and would run) metro_r400_lateral, the pass-by with the
+    # rail in both planes; without the flag, metro_r400. Reference: the shipped cases' names and
+    # their [fmu] lateral key.
+    from railcosim.cli import build_parser
+    for argv, name, lateral in ((["demo", "--lateral"], "metro_r400_lateral", True), (["demo"], "metro_r400", False)):
+        args = build_parser().parse_args(argv + ["--out", str(tmp_path / "out")])
+        args.check(args)
+        assert args.case["name"] == name and args.case.get("fmu", {}).get("lateral", False) is lateral
 
 
 def test_unknown_and_missing_keys(tmp_path):

@@ -205,8 +205,21 @@ def test_rail_fmu_table_lists_every_variable_of_the_build_in_both_planes(tmp_pat
                  small_fmus(tmp_path_factory, lateral=True) / "CurvedRailTrack.fmu")
 
 
+#: The vehicle FMU's variables of the build in both planes only
+VEHICLE_LATERAL_VARIABLES = ("Fy[]", "track.curvature", "track.cant", "track.rail_distance")
+
+
 def test_vehicle_fmu_table_lists_every_variable(force_fmus):
-    _check_table(ROOT / "docs" / "fmus.md", "## The vehicle FMU", force_fmus / "MetroTrain.fmu")
+    _check_table(ROOT / "docs" / "fmus.md", "## The vehicle FMU", force_fmus / "MetroTrain.fmu",
+                 only_in_some_builds=VEHICLE_LATERAL_VARIABLES)
+
+
+def test_vehicle_fmu_table_lists_every_variable_of_the_build_in_both_planes(tmp_path_factory):
+    pytest.importorskip("pythonfmu")
+    from fmu_builds import small_fmus
+
+    _check_table(ROOT / "docs" / "fmus.md", "## The vehicle FMU",
+                 small_fmus(tmp_path_factory, lateral=True) / "MetroTrain.fmu")
 
 
 def test_contact_form_table_lists_every_variable(contact_fmus):

@@ -319,6 +319,83 @@ def test_periodic_against_a_long_finite_track():
         assert np.all(err < 1e-8), err
 
 
+def test_the_finite_3d_track_against_the_periodic_one():
+    # curvedrail.finite3d.FiniteTrack3D (element dynamic stiffness, assembly, a sparse solve)
+    # over 250 m of the damped metro variant of the test above, fasteners every bay, free ends,
+    # against PeriodicTrack3D (Bloch waves): point and transfer (0.4 m) receptances for a load on a
+    # support and 0.2 m into the bay, four load/response pairs, 30 Hz–2.5 kHz. Two methods,
+    # exact for the same field; the end reflections are below 1e-10 with this damping, the
+    # elements' round-off grows with frequency: observed ≤ 2.4e-8 of the largest (at 2.5 kHz);
+    # asserted 1e-7.
+    from curvedrail.finite3d import FiniteTrack3D
+    base = metro_3d(400.0)
+    t3 = base.with_(track=base.track.with_(rail=replace(CHN60, loss_factor=0.1)),
+                    support=replace(base.support, longitudinal=Kelvin(20e6, 0.5e6, "longitudinal")))
+    f = np.array([30.0, 450.0, 2500.0])
+    d, n = t3.track.spacing, 400
+    fb = FiniteTrack3D(t3, n * d, support_positions=np.arange(n + 1) * d, f_max_Hz=3000.0)
+    pt = PeriodicTrack3D(t3, f)
+    for xi in (0.5 * n * d, 0.5 * n * d + 0.2):
+        for resp, load in (("w", "force"), ("lateral", "lateral"), ("phi", "torque"), ("lateral", "force")):
+            Hf = fb.receptance(f, [xi, xi + 0.4], xi, load, resp)
+            Hp = pt.receptance([xi - 0.5 * n * d, xi - 0.5 * n * d + 0.4], xi - 0.5 * n * d, load, resp)
+            err = np.abs(Hf - Hp).max(axis=1) / np.abs(Hp).max(axis=1)
+            assert np.all(err < 1e-7), (xi, resp, load, err)
+
+
+def test_the_finite_3d_fork_span_bends_laterally_as_a_timoshenko_beam():
+    # A straight span without fasteners, fork ends (v = w = φ = 0, rotations free), heights 0 so
+    # that the lateral force at the head acts at the shear centre: at 1 mHz its mid-span lateral
+    # deflection under a unit force is the simply supported Timoshenko beam's,
+    # L³/(48 E I_lat) + L/(4 k_y G A) (closed form), within 1e-6 (the quasi-static inertia at
+    # 1 mHz is 1e-12 of it; the rest is round-off). The fixed ends: no lateral displacement there.
+    from curvedrail.finite3d import FiniteTrack3D
+    rail = replace(CHN60, loss_factor=0.0)
+    t3 = Track3D(Track(rail, DirectFixation(Kelvin(1e6, 0.0)), spacing=0.625, radius=math.inf),
+                 LateralSection().uncoupled())
+    span = 3.0
+    fb = FiniteTrack3D(t3, span, "fork", "fork", support_positions=[], f_max_Hz=2000.0)
+    H = fb.receptance([1e-3], [0.5 * span, 0.0, span], 0.5 * span, "lateral", "lateral")[0]
+    k_y = t3.section.shear_coef
+    exact = span ** 3 / (48.0 * rail.E * rail.I_lat) + span / (4.0 * k_y * rail.G * rail.A)
+    assert abs(H[0].real / exact - 1.0) < 1e-6, (H[0], exact)
+    assert abs(H[1]) < 1e-12 * abs(H[0]) and abs(H[2]) < 1e-12 * abs(H[0])
+
+
+def test_the_receptance_is_continuous_across_a_support_up_to_12_kHz():
+    # The displacements and the twist are continuous at a support (the fastener only makes the
+    # forces jump): the receptance just left and just right of the support at d = 0.625 m, ±1e-9
+    # m, must agree; the slope (at most some 1e-9 m/N per m here) accounts for 2e-18 of the
+    # ~1e-10 values. Tolerance 1e-6 relative. Before the second half of a bay was reached from
+    # the support ahead (PeriodicTrack3D._waves_at), the second branch's evanescent waves, grown
+    # by e^{k d} over the bay, made the lateral receptance jump by 0.4 % at 5 kHz and 10 % at
+    # 8 kHz. Also Maxwell–Betti with points in both halves of bays, to 8 kHz: 2e-6 (the
+    # conditioning of the amplitude system grows with frequency; observed 4.7e-8 at 5 kHz, 9.2e-7
+    # at 8 kHz, where the transfer over whole bays gave 4.5e-4 and 4.7e-3).
+    t3 = metro_3d(400.0)
+    f = np.array([3000.0, 5000.0, 8000.0, 12000.0])
+    pt = PeriodicTrack3D(t3, f)
+    d = t3.track.spacing
+    for xi in (0.3125, 0.5, 0.9):
+        for resp, load in (("lateral", "lateral"), ("w", "force"), ("phi", "torque"), ("lateral", "force")):
+            H = pt.receptance([d - 1e-9, d + 1e-9], xi, load, resp)
+            jump = np.abs(H[:, 0] - H[:, 1]) / np.abs(H).max(axis=1)
+            assert np.all(jump < 1e-6), (xi, resp, load, jump)
+    pt = PeriodicTrack3D(t3, f[:3])
+    xs = [0.1, 0.45, 0.55, 1.2]
+    Hp = {x: pt.receptance_matrix([x], x)[:, 0] for x in xs}
+    for x in xs:
+        for xi in xs:
+            if x == xi:
+                continue
+            a = pt.receptance_matrix([x], xi)[:, 0]
+            b = np.swapaxes(pt.receptance_matrix([xi], x)[:, 0], 1, 2)
+            dx = np.abs(np.diagonal(Hp[x], axis1=1, axis2=2))
+            dxi = np.abs(np.diagonal(Hp[xi], axis1=1, axis2=2))
+            scale = np.sqrt(dx[:, :, None] * dxi[:, None, :])
+            assert np.all(np.abs(a - b) / scale < 2e-6), (x, xi)
+
+
 # --------------------------------------------------------------------------------------------
 # Reciprocity, passivity, supports
 # --------------------------------------------------------------------------------------------
@@ -427,6 +504,30 @@ def test_case_keys_and_the_receptance_job(tmp_path):
     bad = dict(case, track=dict(case["track"], support=dict(case["track"]["support"], lateral_k_N_per_m=-1.0)))
     with pytest.raises(ParameterError, match=r"\[track.support\] lateral_k_N_per_m"):
         cases.check_track3d(bad)
+
+
+def test_the_receptance_job_on_a_finite_beam_in_both_planes(tmp_path):
+    # A finite case ([track] kind = 'finite', 40 m of the metro track, fork ends) with a lateral
+    # pair runs curvedrail.finite3d through the job. Reference: the periodic track of the same
+    # rail and fasteners (PeriodicTrack3D), load and response mid-bay at mid-length, 20 m from
+    # the ends: at 5–60 Hz the lateral point receptance within 1e-3 (what is left of the ends'
+    # reflections there: the lateral waves decay over some metres on these fasteners; observed
+    # 1.2e-4).
+    from railcosim import cases
+    from railcosim.receptance import run_receptance
+
+    periodic = cases.load_case("metro_r400")
+    case = {"name": "finite_3d", "track": {**periodic["track"], "kind": "finite", "length_m": 40.0,
+                                           "left": "fork", "right": "fork"}}
+    cases.check_keys(case)
+    xi = 20.0 + 0.3125
+    res = run_receptance(case, tmp_path / "r.csv", f_min=5.0, f_max=60.0, n=6, load_position=xi,
+                         response_offsets=[0.0], load="lateral", response="lateral")
+    H = PeriodicTrack3D(cases.track3d_from(periodic), res.frequency_Hz).receptance([0.3125], 0.3125, "lateral",
+                                                                                     "lateral")
+    err = np.abs(res.H - H).max() / np.abs(H).max()
+    print("finite 40 m against periodic, lateral point receptance mid-bay:", err)
+    assert err < 1e-3 and res.unit == "m_per_N"
 
 
 def test_the_metro_figures_of_the_docs():

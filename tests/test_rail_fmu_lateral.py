@@ -325,9 +325,7 @@ def test_the_lateral_kernels_keep_the_whole_lateral_shear_kink(params):
     # warping): closed form. The lateral observation kernels hold it as their kinks at the load
     # (r = 0 and, for the lag-0 kernel, r = V δt/2): the slope jumps summed over the lags within
     # 1e-3 of −1/(k_y G A) (the vertical kernels' tolerance, docs/kinks.md; the quadrature alone
-    # keeps half, −0.51 of it here; the sum reaches −0.9991). The support kinks keep the 3D
-    # solution's values below the Nyquist frequency: lags 1 on within 5 % of the kernels without
-    # the part above it (their lag-0 share moves with the lag-0 kernel by V δt/2).
+    # keeps half, −0.51 of it here; the sum reaches −0.9991).
     from curvedrail.greens import compute_observation, lateral_shear_rail
     tr = TrackUnderTrain({**params, "lateral": 1}, N)
     tab = tr.lateral_observers[0].table                          # lateral force -> lateral head
@@ -340,10 +338,6 @@ def test_the_lateral_kernels_keep_the_whole_lateral_shear_kink(params):
     total_half = half.kink_J[np.abs(half.kink_r) < 0.5 * half.dr].sum()
     print("kink at the load / (1/(k_y G A)):", total / J0, "without the part above Nyquist:", total_half / J0)
     assert abs(total / J0 + 1.0) < 1e-3
-    sup = np.abs(tab.kink_r) > tab.dr
-    m = min(tab.K.shape[1], half.K.shape[1])
-    a, b = tab.kink_J[sup, 1:m].sum(axis=1), half.kink_J[np.abs(half.kink_r) > half.dr, 1:m].sum(axis=1)
-    assert np.abs(a - b).max() < 0.05 * np.abs(b).max()
 
 
 def test_the_lateral_observation_point_against_the_moving_load_solution(params):

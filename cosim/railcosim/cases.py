@@ -417,15 +417,42 @@ def track3d_from(case: dict):
 
     t = _get(case, "track", "case")
     track = track_from(case)
-    r = t.get("rail", "CHN60")
-    r = r if isinstance(r, dict) else {}
-    sec = L.LateralSection(r.get("lateral_shear_coef", 0.5), r.get("head_height_m", 0.134),
-                           r.get("foot_height_m", -0.042), track.rail.e_sc)
+    sec = _section3d(t, track.rail)
     s = t.get("support", {})
     d = L.BALLASTED_LATERAL if isinstance(track.support, P.DoubleLayer) else L.METRO_LATERAL
     el = lambda key, e: P.Kelvin(s.get(f"{key}_k_N_per_m", e.k), s.get(f"{key}_c_Ns_per_m", e.c), key)  # noqa: E731
     ballast = el("lateral_ballast", d.ballast) if isinstance(track.support, P.DoubleLayer) else None
     return L.Track3D(track, sec, L.LateralSupport(el("lateral", d.lateral), el("longitudinal", d.longitudinal), ballast))
+
+
+def _section3d(t: dict, rail):
+    """The rail's section heights of [track.rail] (defaults CHN60's; the centroid from e_sc_m)."""
+    from curvedrail import lateral as L
+
+    r = t.get("rail", "CHN60")
+    r = r if isinstance(r, dict) else {}
+    return L.LateralSection(r.get("lateral_shear_coef", 0.5), r.get("head_height_m", 0.134),
+                            r.get("foot_height_m", -0.042), rail.e_sc)
+
+
+def beam3d_from(case: dict, f_max_Hz: float = 5000.0):
+    """The finite beam of a case in both planes (curvedrail.finite3d.FiniteTrack3D): the rail
+    and its section heights, with [track.support] its fasteners (every spacing_m from 0, as
+    :func:`beam_from`, their lateral and longitudinal elements as :func:`track3d_from`); ends
+    'fork' (w, v, φ held), 'clamped' or 'free'."""
+    from curvedrail import lateral as L
+    from curvedrail.finite3d import FiniteTrack3D
+
+    beam = beam_from(case, f_max_Hz)                # the checks of the out-of-plane beam
+    t = _get(case, "track", "case")
+    if "support" in t:
+        t3 = track3d_from(case)
+        positions = beam.support_positions
+    else:                                          # no fasteners: the track's support is not used
+        track = P.Track(beam.rail, P.DirectFixation(P.Kelvin(1.0, 0.0)), spacing=min(beam.length, 1.0),
+                        radius=_radius(t))
+        t3, positions = L.Track3D(track, _section3d(t, beam.rail)), []
+    return FiniteTrack3D(t3, beam.length, beam.left, beam.right, positions, f_max_Hz)
 
 
 #: Most supports of a finite beam (length_m / spacing_m), and of its elements' count: beyond
@@ -589,13 +616,18 @@ def check_beam_elements(beam: FiniteBeam) -> None:
                              f"(a shorter beam, a stiffer or lighter section, or a lower highest frequency)")
 
 
-def check_track3d(case: dict):
-    """The case's track with both planes (lateral receptances): periodic only, keys named as in
-    the case file."""
-    if track_kind(case) != "periodic":
-        raise ParameterError("[track] kind = 'finite' is invalid for lateral loads or responses: must be "
-                             "'periodic' (the finite beam is out of plane only)")
+def check_track3d(case: dict, f_max_Hz: float = 5000.0):
+    """The case's track with both planes (lateral receptances), keys named as in the case file:
+    a periodic track3d_from, or a finite beam3d_from (its mesh checked up to f_max_Hz)."""
     with case_names("track"):
+        if track_kind(case) != "periodic":
+            beam = beam3d_from(case, f_max_Hz)
+            n = beam.length / beam.h_max
+            if n > MAX_BEAM_ELEMENTS:
+                raise ParameterError(f"[track] length_m = {beam.length!r} is invalid in both planes up to "
+                                     f"{f_max_Hz:g} Hz: its mesh needs {n:.3g} elements of {beam.h_max:.3g} m, "
+                                     f"must be <= {MAX_BEAM_ELEMENTS}")
+            return beam
         return track3d_from(case)
 
 

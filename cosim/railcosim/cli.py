@@ -86,11 +86,12 @@ def _check_receptance(args) -> None:
     case = _load(args)
     cases.check_keys(case)
     cases.check_track(case)
-    if "lateral" in (args.load, args.response):
-        cases.check_track3d(case)
     s = cases.receptance_settings(case, args.f_min, args.f_max, args.n, args.load_position, args.response_offsets)
+    f_max = max(float(s.frequency_Hz.max()), 100.0)
+    if "lateral" in (args.load, args.response):
+        cases.check_track3d(case, f_max)
     if cases.track_kind(case) == "finite":      # the mesh of the beam the job builds (receptance.compute)
-        cases.check_beam_elements(cases.beam_from(case, f_max_Hz=max(float(s.frequency_Hz.max()), 100.0)))
+        cases.check_beam_elements(cases.beam_from(case, f_max_Hz=f_max))
     _out_file("--out", args.out, (".csv",))
     if args.plot is not None:
         _out_file("--plot", args.plot, _image_suffixes())
@@ -123,7 +124,7 @@ def _check_simulate(args) -> None:
     from .simulate import check_simulation
 
     if args.case is None:                     # demo
-        args.case = "metro_r400"
+        args.case = "metro_r400_lateral" if getattr(args, "lateral", False) else "metro_r400"
     case = _load(args)
     check_simulation(case, args.algorithm, args.step, args.duration, args.substeps, args.record_every,
                      form=getattr(args, "form", None))
@@ -252,6 +253,10 @@ def _add_simulate(sub, name, help_text, with_case=True):
                         "inside (plain jacobi or gauss-seidel; --step is then the communication step)")
     p.add_argument("--csv", action="store_true", help="also write results.csv (text; results.h5 is always written)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    if not with_case:
+        p.add_argument("--lateral", action="store_true",
+                       help="the rail in both planes (metro_r400_lateral: lateral curving forces, the rail head's "
+                            "lateral motion; the first run computes its tables, some 7 minutes)")
     p.set_defaults(func=_simulate if with_case else _demo, check=_check_simulate, case=None)
 
 

@@ -56,8 +56,16 @@ def compute(case: dict, settings: cases.ReceptanceSettings, load="force", respon
     f, x, xi = settings.frequency_Hz, settings.response_positions_m, settings.load_position_m
     if cases.track_kind(case) == "periodic":
         return _periodic(case, f, load, response).receptance(x, xi, load, response)
-    beam = cases.beam_from(case, f_max_Hz=max(float(f.max()), 100.0))
-    return beam.receptance(f, x, xi, load, response)
+    return _beam(case, f, load, response).receptance(f, x, xi, load, response)
+
+
+def _beam(case: dict, f, load: str, response: str):
+    """The finite beam of the pair: out of plane (curvedrail.finite) or both planes (finite3d)."""
+    f_max = max(float(np.max(f)), 100.0)
+    if is_lateral(load, response):
+        with cases.case_names("track"):
+            return cases.beam3d_from(case, f_max_Hz=f_max)
+    return cases.beam_from(case, f_max_Hz=f_max)
 
 
 def standard_curves(case: dict, f: np.ndarray, load="force", response="w") -> dict[str, np.ndarray]:
@@ -71,8 +79,7 @@ def standard_curves(case: dict, f: np.ndarray, load="force", response="w") -> di
         return {"point, above support": Hs[:, 0], "point, mid-span": Hm[:, 0],
                 "transfer, support to mid-span": Hs[:, 1]}
     L = case["track"]["length_m"]
-    beam = cases.beam_from(case, f_max_Hz=max(float(f.max()), 100.0))
-    H = beam.receptance(f, [0.5 * L, 0.25 * L], 0.5 * L, load, response)
+    H = _beam(case, f, load, response).receptance(f, [0.5 * L, 0.25 * L], 0.5 * L, load, response)
     return {"point, mid-span": H[:, 0], "transfer, mid-span to quarter span": H[:, 1]}
 
 

@@ -1122,8 +1122,9 @@ def table_key(track: Track, speed, wheel_positions, dt_target, tol, memory_s, n_
     if offsets is not None and np.any(np.asarray(offsets) != 0.0) or response != "contact":
         spec["offsets"] = [round(float(x), 12) for x in np.atleast_1d(offsets if offsets is not None else 0.0)]
         spec["response"] = response
-    if track3d is not None:       # v3d: the two planes' tables (2: the twist received by the vertical channels only)
-        spec["track3d"], spec["kinds"], spec["v3d"] = repr(track3d), list(kinds) if kinds is not None else None, 2
+    if track3d is not None:       # v3d: the two planes' tables (2: the twist received by the vertical channels only;
+        # 3: the 3D Bloch solution reached from the nearer support, periodic3d.PeriodicTrack3D._waves_at)
+        spec["track3d"], spec["kinds"], spec["v3d"] = repr(track3d), list(kinds) if kinds is not None else None, 3
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 
@@ -1373,9 +1374,6 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
     K = np.zeros((len(r_all), n_mem))
     K0 = np.zeros(len(r_all))                                   # lag 0 with the load at the step's end
     w_q = 2.0 * np.pi * f_top * BLEND_FROM                      # where the blend starts
-    w_top = 2.0 * np.pi * f_top
-    near = np.abs(rk) < 0.5 * dr                                # the kinks at the load (r = 0, V δt/2)
-    support_rows = len(r) + np.flatnonzero(np.repeat(~near, 5))  # the other kinks' ε-stencils in r_all
     w_b = 2.0 * np.pi * nw * df                                 # where it ends
     # the sign: per downward force, down, is the same number as per upward, up; with one vertical
     # and one lateral quantity (outward both ways) it changes
@@ -1392,12 +1390,6 @@ def compute_observation(track: Track, x_obs: float, dt: float, tol: float = 1e-3
         H0 = (pt.receptance(x_obs - r_all + shift, x_obs) if track3d is None else
               sign * pt.receptance(x_obs - r_all + shift, x_obs, conj[response], conj[load])) if shift else None
         if shear_kink:
-            if kink_rail is not track.rail and w[-1] > w_top:
-                # above f_top the 3D Bloch solution is not continuous across a support to the
-                # precision of the kinks' ε-stencils (a jump of 0.4 % at 5 kHz, 10 % at 8 kHz):
-                # the stencils of the support kinks take the shear waves alone there
-                hi = w > w_top
-                H[np.ix_(hi, support_rows)] = _shear_waves(kink_rail, w[hi], r_all[support_rows])
             H = _blend_into_shear_waves(kink_rail, H, w, r_all, w_q, w_b)
             if shift:
                 H0 = _blend_into_shear_waves(kink_rail, H0, w, r_all - shift, w_q, w_b)
@@ -1566,7 +1558,7 @@ def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None, track3d=
     if speed is not None:
         spec["speed"] = float(speed)
     if track3d is not None:
-        spec.update({"track3d": repr(track3d), "load": load, "response": response})
+        spec.update({"track3d": repr(track3d), "load": load, "response": response, "v3d": 3})
         if (load, response) == ("lateral", "lateral"):
             spec["lateral_kink"] = LATERAL_KINK_VERSION
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]

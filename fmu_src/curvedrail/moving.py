@@ -37,6 +37,21 @@ def _van_loan_integral(A: np.ndarray, beta: np.ndarray, dS: np.ndarray, x: float
     return expm_fast(M * x)[:, :n, n]
 
 
+def _amplitude_integral_halves(pt, beta, dS, x: float, d: float) -> np.ndarray:
+    """∫_0^x [a; b](σ) e^{−iβσ} dσ (nf, n, 1) with each load position reached from its nearer
+    support: W⁻¹ J(x) for x ≤ d/2; beyond, the amplitudes of a load at σ > d/2 are
+    We⁻¹ e^{A(d − σ)} ΔS (We: the waves at the support ahead), whose integral from d/2 to x is
+    We⁻¹ e^{−iβd} [K(d/2) − K(d − x)], K(y) = ∫_0^y e^{(A + iβ)u} du ΔS (Van Loan with −A, −β)."""
+    Winv = np.linalg.inv(pt._W)
+    if x <= 0.5 * d:
+        return Winv @ _van_loan_integral(pt.A, beta, dS, x)[..., None]
+    first = Winv @ _van_loan_integral(pt.A, beta, dS, 0.5 * d)[..., None]
+    K = _van_loan_integral(-pt.A, -beta, dS, 0.5 * d)
+    if d - x > 0:
+        K = K - _van_loan_integral(-pt.A, -beta, dS, d - x)
+    return first + np.linalg.solve(pt._We, (np.exp(-1j * beta * d)[:, None] * K)[..., None])
+
+
 def _cell_sum(pt, d: float, dS: np.ndarray, row: np.ndarray, x_r: float, V: float, Omega: float,
               s0: float) -> np.ndarray:
     """û(x_r, ω) (module docstring) on a Bloch decomposition ``pt`` (PeriodicTrack or
@@ -44,10 +59,14 @@ def _cell_sum(pt, d: float, dS: np.ndarray, row: np.ndarray, x_r: float, V: floa
     scaled unit-load jump dS (n,) and the scaled response row (n,)."""
     beta = (pt.omega - Omega) / V
     n_r, x_loc = pt._local(x_r)
-    Winv = np.linalg.inv(pt._W)
     h = pt.layout.half
-    Jd = Winv @ _van_loan_integral(pt.A, beta, dS, d)[..., None]
-    Jx = Winv @ _van_loan_integral(pt.A, beta, dS, x_loc)[..., None] if x_loc > 0 else np.zeros_like(Jd)
+    if hasattr(pt, "_We"):           # both planes: no transfer longer than half a bay (PeriodicTrack3D._waves_at)
+        Jd = _amplitude_integral_halves(pt, beta, dS, d, d)
+        Jx = _amplitude_integral_halves(pt, beta, dS, x_loc, d) if x_loc > 0 else np.zeros_like(Jd)
+    else:
+        Winv = np.linalg.inv(pt._W)
+        Jd = Winv @ _van_loan_integral(pt.A, beta, dS, d)[..., None]
+        Jx = Winv @ _van_loan_integral(pt.A, beta, dS, x_loc)[..., None] if x_loc > 0 else np.zeros_like(Jd)
     Ia_d, Ib_d = Jd[:, :h, 0], Jd[:, h:, 0]
     Ia_x, Ib_x = Jx[:, :h, 0], Jx[:, h:, 0]
     ph = np.exp(1j * beta * d)[:, None]
@@ -55,9 +74,10 @@ def _cell_sum(pt, d: float, dS: np.ndarray, row: np.ndarray, x_r: float, V: floa
     pL = 1.0 / (pt.lam_L * ph)
     ampR = pR / (1.0 - pR) * Ia_d + Ia_x
     ampL = pL / (1.0 - pL) * Ib_d + (Ib_d - Ib_x)
-    r = np.einsum("i,fij->fj", row, pt._E1(x_loc))
-    GR = np.einsum("fi,fir->fr", r, pt.V_R)
-    GL = np.einsum("fi,fir->fr", r, pt.V_L)
+    E, V_R, V_L = (pt._waves_at(x_loc)[:3] if hasattr(pt, "_We") else (pt._E1(x_loc), pt.V_R, pt.V_L))
+    r = np.einsum("i,fij->fj", row, E)
+    GR = np.einsum("fi,fir->fr", r, V_R)
+    GL = np.einsum("fi,fir->fr", r, V_L)
     u = np.sum(GR * ampR, axis=-1) + np.sum(GL * ampL, axis=-1)
     return u * np.exp(1j * beta * (s0 - n_r * d)) / V
 

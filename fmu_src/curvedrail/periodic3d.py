@@ -75,6 +75,15 @@ class PeriodicTrack3D:
         self.V_R = np.take_along_axis(V, iR[:, None, :], -1)
         self.V_L = np.take_along_axis(V, iL[:, None, :], -1)
         self._W = np.concatenate([self.V_R, -self.V_L], axis=-1)
+        # the same waves just left of the next support, S(d−) = λ P⁻¹ S(0+): positions in the second
+        # half of a bay are reached from there (e^{A (x − d)}), so that no transfer is longer than
+        # half a bay (over a whole bay the second branch's evanescent waves grow by e^{k d}, 1e15 at
+        # 8 kHz for the metro rail laterally, and the response lost continuity at the supports)
+        PV = np.linalg.solve(self.P, np.concatenate([self.V_R, self.V_L], axis=-1))
+        h = lay.half
+        self.Ve_R = PV[..., :h] * self.lam_R[:, None, :]
+        self.Ve_L = PV[..., h:] * self.lam_L[:, None, :]
+        self._We = np.concatenate([self.Ve_R, -self.Ve_L], axis=-1)
 
     # -- building blocks ---------------------------------------------------------------------
     def _local(self, s):
@@ -98,18 +107,29 @@ class PeriodicTrack3D:
         sec = self.track3d.section
         return np.stack([load_jump3d(self.layout, sec, ld) for ld in loads], axis=-1) / self.D[:, None]
 
+    def _waves_at(self, xl: float):
+        """(e^{A x_ref}, V_R, V_L, W) for the local position xl: from the support behind it
+        (x_ref = xl) in the first half of the bay, from the one ahead (x_ref = xl − d, the waves
+        as they arrive there) in the second half."""
+        d = self.track3d.track.spacing
+        if xl <= 0.5 * d:
+            return self._E1(xl), self.V_R, self.V_L, self._W
+        return self._E1(xl - d), self.Ve_R, self.Ve_L, self._We
+
     def amplitudes(self, xi: float, loads=("force",)):
         """Wave amplitudes (a, b), each (nf, n/2, m), for unit loads at ξ (names of LOADS3D)."""
         _, xl = self._local(xi)
-        c = np.linalg.solve(self._E1(xl) @ self._W, np.broadcast_to(self._jumps(loads), (len(self.omega),) +
-                                                                       (self.layout.n, len(loads))))
+        E, _, _, W = self._waves_at(xl)
+        c = np.linalg.solve(E @ W, np.broadcast_to(self._jumps(loads), (len(self.omega),) +
+                                                    (self.layout.n, len(loads))))
         h = self.layout.half
         return c[:, :h], c[:, h:]
 
     def condition_number(self, xi: float = 0.0) -> np.ndarray:
         """2-norm condition number of the wave-amplitude system at each frequency."""
         _, xl = self._local(xi)
-        return np.linalg.cond(self._E1(xl) @ self._W)
+        E, _, _, W = self._waves_at(xl)
+        return np.linalg.cond(E @ W)
 
     # -- results -----------------------------------------------------------------------------
     def response(self, x, xi: float, rows: np.ndarray, loads=("force",)) -> np.ndarray:
@@ -127,8 +147,9 @@ class PeriodicTrack3D:
         keys, inv = np.unique(np.round(x_loc, 12), return_inverse=True)
         out = np.empty((len(self.omega), len(x), rows.shape[0], len(loads)), dtype=complex)
         for k, xl in enumerate(keys):
-            R = rows @ self._E1(xl)                                                 # (nf, nr, n)
-            for sel, V, lam, amp, sgn in ((right, self.V_R, self.lam_R, a, 1), (~right, self.V_L, self.lam_L, b, -1)):
+            E, V_R, V_L, _ = self._waves_at(xl)
+            R = rows @ E                                                            # (nf, nr, n)
+            for sel, V, lam, amp, sgn in ((right, V_R, self.lam_R, a, 1), (~right, V_L, self.lam_L, b, -1)):
                 cols = np.flatnonzero(sel & (inv == k))
                 if cols.size == 0:
                     continue
