@@ -381,8 +381,11 @@ def test_the_receptance_is_continuous_across_a_support_up_to_12_kHz():
             H = pt.receptance([d - 1e-9, d + 1e-9], xi, load, resp)
             jump = np.abs(H[:, 0] - H[:, 1]) / np.abs(H).max(axis=1)
             assert np.all(jump < 1e-6), (xi, resp, load, jump)
-    pt = PeriodicTrack3D(t3, f[:3])
-    xs = [0.1, 0.45, 0.55, 1.2]
+    _assert_reciprocal(PeriodicTrack3D(t3, f[:3]), [0.1, 0.45, 0.55, 1.2], 2e-6)
+
+
+def _assert_reciprocal(pt, xs, tol):
+    """H(x, ξ)[r, l] = H(ξ, x)[l, r] for every pair of xs, within tol of √(|H_rr(x,x)| |H_ll(ξ,ξ)|)."""
     Hp = {x: pt.receptance_matrix([x], x)[:, 0] for x in xs}
     for x in xs:
         for xi in xs:
@@ -393,7 +396,7 @@ def test_the_receptance_is_continuous_across_a_support_up_to_12_kHz():
             dx = np.abs(np.diagonal(Hp[x], axis1=1, axis2=2))
             dxi = np.abs(np.diagonal(Hp[xi], axis1=1, axis2=2))
             scale = np.sqrt(dx[:, :, None] * dxi[:, None, :])
-            assert np.all(np.abs(a - b) / scale < 2e-6), (x, xi)
+            assert np.all(np.abs(a - b) <= tol * scale), (x, xi, np.max(np.abs(a - b) / scale))
 
 
 # --------------------------------------------------------------------------------------------
@@ -408,18 +411,7 @@ def test_reciprocity_of_the_full_receptance_matrix():
     for trk in (metro_3d(400.0), ballasted_3d(-200.0), no_warping):
         pt = PeriodicTrack3D(trk, f)
         assert pt.layout.n == (12 if trk is no_warping else 14)
-        xs = [0.0, 0.13, 0.3125, 1.9]
-        Hp = {x: pt.receptance_matrix([x], x)[:, 0] for x in xs}
-        for x in xs:
-            for xi in xs:
-                if x == xi:
-                    continue
-                a = pt.receptance_matrix([x], xi)[:, 0]
-                b = np.swapaxes(pt.receptance_matrix([xi], x)[:, 0], 1, 2)
-                dx = np.abs(np.diagonal(Hp[x], axis1=1, axis2=2))
-                dxi = np.abs(np.diagonal(Hp[xi], axis1=1, axis2=2))
-                scale = np.sqrt(dx[:, :, None] * dxi[:, None, :])
-                assert np.all(np.abs(a - b) <= 1e-7 * scale), np.max(np.abs(a - b) / scale)
+        _assert_reciprocal(pt, [0.0, 0.13, 0.3125, 1.9], 1e-7)
 
 
 def test_flipping_the_curvature_reverses_only_the_vertical_to_lateral_cross_terms():

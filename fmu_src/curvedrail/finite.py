@@ -45,6 +45,18 @@ def element_stiffness(rail: RailSection, curvature: float, omega, length: float,
     return np.concatenate([np.concatenate([K11, -T21i], -1), np.concatenate([K21, K22], -1)], -2)
 
 
+def mesh_nodes(length: float, support_positions, extra, h_max: float) -> np.ndarray:
+    """Nodes (m) of a finite beam's mesh: the ends, the supports and the ``extra`` points (loads,
+    responses), each interval cut into equal elements no longer than h_max."""
+    pts = np.concatenate([[0.0, length], support_positions, np.asarray(extra, float).ravel()])
+    pts = np.unique(np.round(pts, 12))
+    nodes = [pts[:1]]
+    for a, b in zip(pts[:-1], pts[1:]):
+        m = max(1, int(math.ceil((b - a) / h_max - 1e-9)))
+        nodes.append(np.linspace(a, b, m + 1)[1:])
+    return np.concatenate(nodes)
+
+
 class FiniteBeam:
     """A curved beam of arc length ``length`` (m) with end conditions and discrete supports.
 
@@ -88,13 +100,7 @@ class FiniteBeam:
 
     # -- mesh ---------------------------------------------------------------------------------
     def _nodes(self, extra) -> np.ndarray:
-        pts = np.concatenate([[0.0, self.length], self.support_positions, np.asarray(extra, float).ravel()])
-        pts = np.unique(np.round(pts, 12))
-        nodes = [pts[:1]]
-        for a, b in zip(pts[:-1], pts[1:]):
-            m = max(1, int(math.ceil((b - a) / self.h_max - 1e-9)))
-            nodes.append(np.linspace(a, b, m + 1)[1:])
-        return np.concatenate(nodes)
+        return mesh_nodes(self.length, self.support_positions, extra, self.h_max)
 
     def _fixed(self, bc: str) -> list[int]:
         lay = self.layout

@@ -23,6 +23,7 @@ import numpy as np
 from . import _validate as v
 from .field3d import expm_mirror, field_matrix3d, layout3d_for, load_jump3d, mirror_signs3d, point_matrix, response_row
 from .field3d import LOADS3D, RESPONSES3D, state_scale3d
+from .finite import mesh_nodes
 from .lateral import Track3D
 
 END_CONDITIONS3D = ("free", "fork", "clamped")
@@ -69,15 +70,6 @@ class FiniteTrack3D:
         h_warp = math.sqrt(r.E * r.I_w / (r.G * r.J)) if r.has_warping else math.inf
         return min(h_bend, h_tors, h_shear, 2.0 * h_warp, self.length, self.track3d.track.spacing / 4.0)
 
-    def _nodes(self, extra) -> np.ndarray:
-        pts = np.unique(np.round(np.concatenate([[0.0, self.length], self.support_positions,
-                                                 np.asarray(extra, float).ravel()]), 12))
-        nodes = [pts[:1]]
-        for a, b in zip(pts[:-1], pts[1:]):
-            m = max(1, int(math.ceil((b - a) / self.h_max - 1e-9)))
-            nodes.append(np.linspace(a, b, m + 1)[1:])
-        return np.concatenate(nodes)
-
     def _fixed(self, bc: str) -> list[int]:
         names, h = self.layout.names, self.layout.half
         disp = list(names[h:])
@@ -108,7 +100,7 @@ class FiniteTrack3D:
             v.in_range(f"x_m[{i}]", float(xv), 0.0, self.length)
         t3, lay = self.track3d, self.layout
         h = lay.half
-        nodes = self._nodes(np.concatenate([[xi], x]))
+        nodes = mesh_nodes(self.length, self.support_positions, np.concatenate([[xi], x]), self.h_max)
         N = len(nodes)
         rows = np.atleast_2d(rows) * self.D[None, :]
         jumps = np.stack([load_jump3d(lay, t3.section, ld) for ld in loads], axis=-1) / self.D[:, None]
