@@ -1526,6 +1526,13 @@ class Observer:
         self.hist = tuple(float(x) for x in state["hist"])
 
 
+#: Source positions per bay of the lateral force's observation kernels (compute_observation's
+#: n_per_bay): the lateral waves are shorter than the vertical ones, and at d/32 the Catmull–Rom
+#: interpolation between the tabulated positions put +4.2 dB into the 631 Hz band and +2.3 dB into
+#: the 1.25 kHz one of the lateral acceleration (d/64: −0.2 and +2.2; d/128: every band from
+#: 400 Hz to 1.6 kHz within 0.3 dB of the moving-load solution; docs/physics-lateral.md §12).
+LATERAL_OBS_PER_BAY = 128
+
 #: The lateral observation kernels' part above the quadrature (compute_observation, load and
 #: response 'lateral'): the lateral beam's shear waves (lateral_shear_rail), keyed by this version.
 LATERAL_KINK_VERSION = 2
@@ -1550,7 +1557,7 @@ def lateral_kink_applies(track3d, f_top: float) -> bool:
 
 
 def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None, track3d=None, load="force",
-                    response="w") -> str:
+                    response="w", n_per_bay: int = 32) -> str:
     """Cache key of an observation table: it depends on x_obs only through its place in the bay."""
     x_loc = round(float(x_obs) % track.spacing, 12)
     spec = {"v": CACHE_VERSION, "obs_v": OBSERVATION_VERSION, "track": repr(track), "x_loc": x_loc, "dt": float(dt),
@@ -1561,6 +1568,8 @@ def observation_key(track: Track, x_obs, dt, tol, memory_s, speed=None, track3d=
         spec.update({"track3d": repr(track3d), "load": load, "response": response, "v3d": 3})
         if (load, response) == ("lateral", "lateral"):
             spec["lateral_kink"] = LATERAL_KINK_VERSION
+    if n_per_bay != 32:
+        spec["n_per_bay"] = int(n_per_bay)
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 
@@ -1580,11 +1589,11 @@ def _load_obs(path: Path) -> ObservationTable:
 
 
 def observation_table(track: Track, x_obs, dt, tol=1e-3, memory_s=0.25, cache=True, speed=None, track3d=None,
-                      load="force", response="w") -> ObservationTable:
+                      load="force", response="w", n_per_bay: int = 32) -> ObservationTable:
     """Cached :func:`compute_observation`; a table of the same place in the bay is reused (shifted)."""
-    key = observation_key(track, x_obs, dt, tol, memory_s, speed, track3d, load, response)
+    key = observation_key(track, x_obs, dt, tol, memory_s, speed, track3d, load, response, n_per_bay)
     t = _from_cache(f"obs-{key}.npz", _cache_dirs(cache),
-                    lambda: compute_observation(track, x_obs, dt, tol, memory_s, speed=speed, track3d=track3d,
-                                                load=load, response=response), _save_obs, _load_obs)
+                    lambda: compute_observation(track, x_obs, dt, tol, memory_s, n_per_bay=n_per_bay, speed=speed,
+                                                track3d=track3d, load=load, response=response), _save_obs, _load_obs)
     t.x_obs = float(x_obs)   # the kernels depend on the relative position only (periodic track)
     return t

@@ -283,7 +283,8 @@ class TrackUnderTrain:
         if self.lateral:
             for load in ("lateral", "force"):
                 t = greens.observation_table(self.track, self.x_obs, self.table.dt, tol, mem, cache=cache,
-                                             speed=self.speed, track3d=self.track3d, load=load, response="lateral")
+                                             speed=self.speed, track3d=self.track3d, load=load, response="lateral",
+                                             n_per_bay=greens.LATERAL_OBS_PER_BAY if load == "lateral" else 32)
                 self.lateral_observers.append(greens.Observer(t, self.speed, self.s0))
         self.obs_lateral_seq = np.zeros((0, 3))
         self.u = np.zeros(self.n)
