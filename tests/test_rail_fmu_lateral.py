@@ -331,11 +331,13 @@ def test_the_lateral_kernels_keep_the_whole_lateral_shear_kink(params):
     tab = tr.lateral_observers[0].table                          # lateral force -> lateral head
     rail = lateral_shear_rail(tr.track3d)
     J0 = 1.0 / (rail.shear_coef * rail.G * rail.A)
-    near = np.abs(tab.kink_r) < 0.5 * tab.dr
+    shift = 0.5 * tr.speed * tr.dt                               # the lag-0 kernel's kink
+    near = np.isclose(tab.kink_r, 0.0, atol=1e-12) | np.isclose(tab.kink_r, shift, atol=1e-12)
+    assert near.sum() == 2
     total = tab.kink_J[near].sum()
     half = compute_observation(tr.track, tab.x_obs, tr.dt, params["solver.tol"], params["solver.memory"],
                                speed=tr.speed, track3d=tr.track3d, load="lateral", response="lateral", shear_kink=False)
-    total_half = half.kink_J[np.abs(half.kink_r) < 0.5 * half.dr].sum()
+    total_half = half.kink_J[np.isclose(half.kink_r, 0.0, atol=1e-12)].sum()
     print("kink at the load / (1/(k_y G A)):", total / J0, "without the part above Nyquist:", total_half / J0)
     assert abs(total / J0 + 1.0) < 1e-3
 
