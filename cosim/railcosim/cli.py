@@ -256,7 +256,7 @@ def _add_simulate(sub, name, help_text, with_case=True):
     if not with_case:
         p.add_argument("--lateral", action="store_true",
                        help="the rail in both planes (metro_r400_lateral: lateral curving forces, the rail head's "
-                            "lateral motion; the first run computes its tables, some 7 minutes)")
+                            "lateral motion; the first run computes its tables, some 9 minutes)")
     p.set_defaults(func=_simulate if with_case else _demo, check=_check_simulate, case=None)
 
 
