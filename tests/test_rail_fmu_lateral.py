@@ -221,7 +221,29 @@ def test_a_nan_lateral_force_is_discard_and_named(fmu):
     s.freeInstance()
 
 
-def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypatch):
+_REFS: dict = {}
+
+
+def _head_references(t3, V, pos, P):
+    """The head's lateral displacement under each wheel (at positions pos, m) by §11's moving-load
+    solution, the instant they pass as they do: per unit lateral force at every wheel, and from
+    the vertical forces P (the cross term, outward per downward load); cached per case."""
+    key = (tuple(np.round(pos, 12)), tuple(P), V, repr(t3))
+    if key not in _REFS:
+        lat = np.array([_passing(t3, V, x, [(x - pj, 1.0) for pj in pos], "lateral", "lateral") for x in pos])
+        vert = np.array([_passing(t3, V, x, [(x - pj, Pj) for pj, Pj in zip(pos, P)], "force", "lateral") for x in pos])
+        _REFS[key] = lat, vert
+    return _REFS[key]
+
+
+@pytest.fixture(scope="module")
+def case_greens(tmp_path_factory):
+    """One Green's function cache for the tests that run the one-car case at 5e-4 s (the same
+    tables: computed once, some 60 s)."""
+    return tmp_path_factory.mktemp("case_greens")
+
+
+def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypatch, case_greens):
     # `[fmu] lateral = true` on the metro case (one car, 5e-4 s, 0.2 s, Gauss-Seidel): the
     # master records uy[i] and phi[i]; the rail's Fy[i] start at the quasi-static curving forces
     # Y_i = Q_i a_nc / g (a_nc = V²/R = 0.482 m/s² without cant, tests/test_curving.py), and the
@@ -234,7 +256,7 @@ def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypat
     from railcosim.simulate import run_simulation
     from curvedrail.vehicle import VehicleModel
 
-    monkeypatch.setenv("CURVEDRAIL_CACHE", str(tmp_path / "greens"))
+    monkeypatch.setenv("CURVEDRAIL_CACHE", str(case_greens))
     case = cases.load_case("metro_r400")
     case["train"].update({"cars": "T", "front_position_m": -1.0})
     case["simulation"].update({"dt_s": 5e-4, "duration_s": 0.2, "substeps": 0, "algorithm": "gauss-seidel"})
@@ -253,19 +275,17 @@ def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypat
     V = case["train"]["speed_m_per_s"]
     pos = -1.0 - offs + V * c["time_s"][-1]
     got = np.array([c[f"uy_rail_{i + 1}_m"][-1] for i in range(len(P))])
-    ref = []
-    for x in pos:
-        lat = [(x - pj, Yj) for pj, Yj in zip(pos, Y)]
-        vert = [(x - pj, Pj) for pj, Pj in zip(pos, P)]
-        ref.append(_passing(t3, V, x, lat, "lateral", "lateral") - _passing(t3, V, x, vert, "force", "lateral"))
-    ref = np.array(ref)
+    assert np.allclose(Y, Y[0], rtol=1e-12)            # equal wheel loads: one lateral force
+    lat, vert = _head_references(t3, V, pos, P)
+    ref = lat * Y[0] - vert
     err = np.abs(got - ref).max() / np.abs(ref).max()
     print("uy under the wheels", got, "reference", ref, f"error {err:.1e} of the largest")
     assert err < 1e-2 and got.min() > 0
 
 
 @pytest.mark.parametrize("algorithm, substeps", [("gauss-seidel", 0), ("pipelined", 4)])
-def test_the_vehicle_fmu_drives_the_rail_with_its_curving_forces(tmp_path, monkeypatch, algorithm, substeps):
+def test_the_vehicle_fmu_drives_the_rail_with_its_curving_forces(tmp_path, monkeypatch, algorithm, substeps,
+                                                                  case_greens):
     # The vehicle FMU built with lateral outputs gives Fy[i] = Q a_nc / g, the hand calculation
     # with the static wheel load Q = axle load / 2 (70 kN) and a_nc = V²/R − g h_t/s, to 1e-9. The
     # master wires them to the rail's Fy[i]: with a vehicle built for a cant of 0.05 m and a rail
@@ -283,10 +303,10 @@ def test_the_vehicle_fmu_drives_the_rail_with_its_curving_forces(tmp_path, monke
     from railcosim.simulate import ensure_fmus, run_simulation
     from curvedrail.vehicle import VehicleModel
 
-    monkeypatch.setenv("CURVEDRAIL_CACHE", str(tmp_path / "greens"))
+    monkeypatch.setenv("CURVEDRAIL_CACHE", str(case_greens))
     case = cases.load_case("metro_r400")
     case["train"].update({"cars": "T", "front_position_m": -1.0})
-    case["simulation"].update({"dt_s": 5e-4, "duration_s": 0.1, "substeps": substeps, "algorithm": algorithm})
+    case["simulation"].update({"dt_s": 5e-4, "duration_s": 0.2, "substeps": substeps, "algorithm": algorithm})
     case["fmu"] = {"lateral": True}
     canted = copy.deepcopy(case)
     canted["track"]["cant_m"] = 0.05
@@ -311,8 +331,7 @@ def test_the_vehicle_fmu_drives_the_rail_with_its_curving_forces(tmp_path, monke
     t3 = track3d_from_parameters(rail_parameters_from_case(case, -1.0 - offs))
     pos = -1.0 - offs + V * c["time_s"][-1]
     got = np.array([c[f"uy_rail_{i + 1}_m"][-1] for i in range(len(P))])
-    lat = np.array([_passing(t3, V, x, [(x - pj, 1.0) for pj in pos], "lateral", "lateral") for x in pos])
-    vert = np.array([_passing(t3, V, x, [(x - pj, Pj) for pj, Pj in zip(pos, P)], "force", "lateral") for x in pos])
+    lat, vert = _head_references(t3, V, pos, P)
     ref = {h: lat * Y - vert for h, Y in hand.items()}
     err = {h: np.abs(got - r).max() / np.abs(r).max() for h, r in ref.items()}
     print(algorithm, "uy", got, "references (cant 0.05, 0)", ref[0.05], ref[0.0], "errors", err)
