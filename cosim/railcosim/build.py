@@ -311,10 +311,12 @@ def _greens_for(parameters: dict, n_wheels: int, folder: Path, roll: bool = Fals
     """Compute (or take from the user cache) the rail's Green's function tables for these
     parameters and put them, with the fits of the kernels' tails, into ``folder`` (to ship in an
     FMU's resources/greens): every table the engine reads (contact, twist, the observation
-    points'), so that the FMU computes nothing at instantiation."""
+    points'), so that the FMU computes nothing at instantiation. Tables computed here are kept in
+    the user cache as well, so that the next build of the same track (another vehicle, another
+    coupling) takes them from there."""
     from curvedrail.track_model import TrackUnderTrain
 
-    model = TrackUnderTrain(parameters, n_wheels, cache_dirs=[folder, None], roll=roll)
+    model = TrackUnderTrain(parameters, n_wheels, cache_dirs=[None, folder], roll=roll)
     tables = [model.table, model.obs_table, model.roll_table] + [o.table for o in model.lateral_observers]
     tail = model.conv.tail_file
     files = [Path(t.info["cache"]) for t in tables if t is not None] + ([tail] if tail is not None and tail.exists() else [])
