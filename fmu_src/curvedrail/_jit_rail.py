@@ -26,8 +26,8 @@ def exp_tail_step(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, t
 
 @njit(cache=True, nogil=True)
 def exp_tail_receivers(F, slot_src, rows, hot, fine, zero_row, buf, h, Y, Y_out, z, tail, u, i0, i1):
-    """exp_tail_step for the receivers i0 .. i1 − 1 only (they touch their own rows of buf, Y,
-    Y_out and u: two threads may step disjoint ranges at once); returns the new head."""
+    """exp_tail_step for the receivers i0 .. i1 − 1 only (the others' rows of buf, Y, Y_out and
+    u are left as they are); returns the new head."""
     S = rows.shape[1]
     P = z.shape[0]
     width = hot.shape[1] if tail else fine

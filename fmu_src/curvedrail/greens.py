@@ -921,6 +921,9 @@ class ExpTailConvolution(Convolution):
         self._rows = np.ascontiguousarray(np.where(used[None], rows[:, np.maximum(pair, 0)], len(Kf)))
         self._slot_src = np.where(used, self._src[np.maximum(pair, 0)], 0)            # (n, S)
         self._self_slot = np.argmax((self._slot_src == np.arange(self.n)[:, None]) & used, axis=1)
+        #: the receivers 0 .. active − 1 that the compiled steps update (the others' displacements
+        #: are left stale: receivers read by a GatherOutput instead)
+        self.active = self.n
         self.buffer = np.zeros((self.n, 2 * f))      # exact part: columns head .. head + fine − 1
         self.Y = np.zeros((self.n, P), dtype=complex)                # exponential state per receiver
         self.Y_out = np.zeros((mem, self.n, P), dtype=complex)       # −β z^mem F, by step mod mem
@@ -974,16 +977,6 @@ class ExpTailConvolution(Convolution):
 
     #: step through the compiled kernel (curvedrail._jit_rail) when numba is there
     use_jit = True
-
-    @property
-    def active(self) -> int:
-        """The receivers 0 .. active − 1 that the compiled steps update (default: all; the
-        others' displacements are left stale, for receivers read by a GatherOutput instead)."""
-        return getattr(self, "_active", self.n)
-
-    @active.setter
-    def active(self, n: int):
-        self._active = int(n)
 
     def step(self, F) -> np.ndarray:
         F = np.asarray(F, dtype=float)
