@@ -11,7 +11,9 @@ Variables (wheels i = 1..N numbered from the front of the train; positions are a
                         outward); phi[i] out: the twist (rad, positive moving the head outward);
                         obs.uy, obs.vy, obs.ay (and obs.*y_sub[k]) out: the head's lateral motion at obs.s;
                         parameters rail.lateral_shear_coef, rail.head_height, rail.foot_height,
-                        support.lateral_*, support.longitudinal_*, ballast.lateral_*
+                        support.lateral_*, support.longitudinal_*, ballast.lateral_*;
+                        the interface model's lateral part uy_free[i], C_yy[i], C_zy[i], C_yz[i]
+                        (and C_zy_sub[i,k], C_yz_sub[i,k] with substeps): see _register_lateral_interface
               u_free[i], C[i]  interface model of the next step: u[i] at its end = u_free[i] + C[i] F[i]
               u_free2[i], C2_lag1[i], C2[i]  the same two steps ahead (for a pipelined master)
               obs.u, obs.v, obs.a  at the fixed observation point (m, m/s, m/s2, positive down)
@@ -139,6 +141,7 @@ class CurvedRailTrack(ModelSlave):
                                             description=f"Lateral displacement of the rail head under wheel {i + 1}, "
                                                         f"positive towards the outside of the curve",
                                             getter=self._get(self._uy, i)))
+            self._register_lateral_interface()
         if self.roll:
             for i in range(self.n):
                 self.register_variable(Real(f"phi[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
@@ -230,6 +233,7 @@ class CurvedRailTrack(ModelSlave):
                                             getter=self._get(self._obs_sub, q * K + k)))
         self._obs_lat_sub = [0.0] * (3 * K)
         if self.lateral:
+            self._register_lateral_substeps(K)
             self.STATE = self.STATE + ("_obs_lat_sub",)
             for q, (name, what) in enumerate(LATERAL_OBS):
                 for k in range(K):
@@ -238,6 +242,80 @@ class CurvedRailTrack(ModelSlave):
                                                                              f"observation point after internal step "
                                                                              f"{k + 1} of the last step, outward",
                                                 getter=self._get(self._obs_lat_sub, q * K + k)))
+
+    def _register_lateral_interface(self):
+        """The interface model's lateral rows and columns (both planes; TrackUnderTrain.
+        interface_lateral), over the next step (same size as the last) with the forces held:
+        u[i] = u_free[i] + C[i] F[i] + C_zy[i] (Fy[i] - Fy_last[i]),
+        uy[i] = uy_free[i] + C_yy[i] Fy[i] + C_yz[i] (F[i] - F_last[i]);
+        F_last, Fy_last: the wheel's forces over the last (internal) step. Computed on first read."""
+        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
+        n = self.n
+        self._uy_free, self._C_yy, self._C_zy, self._C_yz = ([0.0] * n for _ in range(4))
+        self._lat_of = None                   # forces of the last step while those are not computed
+        self.STATE = self.STATE + ("_uy_free", "_C_yy", "_C_zy", "_C_yz")
+        for name, lst, desc in (
+                ("uy_free", self._uy_free, "Interface model: lateral head displacement under wheel {i} at the end of "
+                                           "the next step (same size as the last) if its lateral force were zero, "
+                                           "its vertical force stayed at its last value and the other wheels' forces "
+                                           "stayed as they are, outward"),
+                ("C_yy", self._C_yy, "Interface model: lateral compliance under wheel {i} over the next step; "
+                                     "uy[{i}] at its end = uy_free[{i}] + C_yy[{i}] Fy[{i}] + C_yz[{i}] (F[{i}] - F_last)"),
+                ("C_zy", self._C_zy, "Interface model: vertical displacement under wheel {i} at the end of the next "
+                                     "step per unit own lateral force; u[{i}] = u_free[{i}] + C[{i}] F[{i}] + "
+                                     "C_zy[{i}] (Fy[{i}] - Fy_last)"),
+                ("C_yz", self._C_yz, "Interface model: lateral displacement under wheel {i} at the end of the next "
+                                     "step per unit own vertical force (see C_yy)")):
+            for i in range(n):
+                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=I.exact, description=desc.format(i=i + 1),
+                                            getter=self._get_before(self._interface_lateral, lst, i)))
+
+    def _register_lateral_substeps(self, K):
+        """The substep interface's lateral columns (both planes): C_zy_sub[i,k], C_yz_sub[i,k]."""
+        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
+        n = self.n
+        self._C_zy_sub, self._C_yz_sub = [0.0] * (n * K), [0.0] * (n * K)
+        self._lat_sub_of = None
+        self.STATE = self.STATE + ("_C_zy_sub", "_C_yz_sub")
+        for name, lst, desc in (
+                ("C_zy_sub", self._C_zy_sub, "Substep interface model: vertical displacement under wheel {i} after "
+                                             "internal step {k} of the next step per unit own lateral force (held over "
+                                             "the step); u_sub[{i},{k}] = u_free_sub[{i},{k}] + sum_j C_sub[{i},{k},j] "
+                                             "F_sub[{i},j] + C_zy_sub[{i},{k}] (Fy[{i}] - Fy_last)"),
+                ("C_yz_sub", self._C_yz_sub, "Substep interface model: lateral displacement under wheel {i} at the end "
+                                             "of the next step per unit own vertical force over its internal step {k}; "
+                                             "uy[{i}] = uy_free[{i}] + C_yy[{i}] Fy[{i}] + sum_k C_yz_sub[{i},k] "
+                                             "(F_sub[{i},k] - F_last)")):
+            for i in range(n):
+                for k in range(K):
+                    self.register_variable(Real(f"{name}[{i + 1},{k + 1}]", causality=C.output,
+                                                variability=V.continuous, initial=I.exact,
+                                                description=desc.format(i=i + 1, k=k + 1),
+                                                getter=self._get_before(self._interface_lateral_sub, lst, i * K + k)))
+
+    def _interface_lateral(self):
+        """uy_free, C_yy, C_zy, C_yz of the coming step (computed on the first read after a step)."""
+        if self._lat_of is None:
+            return
+        m = self.model
+        try:
+            L = m.substeps(self._h)
+            uy_free, C_yy, C_yz, C_zy = m.interface_lateral(L, self._lat_of)
+            C_yz, C_zy = C_yz.sum(axis=1), C_zy[:, -1]
+        except ParameterError:   # not a multiple of the internal step, or longer than the exact kernels
+            uy_free, C_yy, C_yz, C_zy = m.uy, 0.0 * m.uy, 0.0 * m.uy, 0.0 * m.uy
+        self._uy_free[:], self._C_yy[:] = uy_free.tolist(), C_yy.tolist()
+        self._C_yz[:], self._C_zy[:] = C_yz.tolist(), C_zy.tolist()
+        self._lat_of = None
+
+    def _interface_lateral_sub(self):
+        """C_zy_sub, C_yz_sub of the coming step of K_sub internal steps (first read after a step)."""
+        if self._lat_sub_of is None:
+            return
+        _, _, C_yz, C_zy = self.model.interface_lateral(self.K_sub, self._lat_sub_of)
+        self._C_yz_sub[:], self._C_zy_sub[:] = C_yz.ravel().tolist(), C_zy.ravel().tolist()
+        self._lat_sub_of = None
 
     def _register_packed(self, name, lst, hook, describe):
         """Outputs name[i,k,j] (j <= k, 1-based; m/N) read from lst packed wheel by wheel by rows
@@ -351,6 +429,10 @@ class CurvedRailTrack(ModelSlave):
         # (_interface); u_free2, C2_lag1, C2 (_interface_ahead) and u_free_sub, C_sub likewise
         F_last = self._F_sub[self.K_sub - 1::self.K_sub] if self._substeps else list(self._F)
         self._interface_of = self._ahead_of = F_last
+        if self.lateral:
+            self._lat_of = F_last
+            if self.K_sub:
+                self._lat_sub_of = F_last
         if self.K_sub:
             self._sub_of = F_last
             self._next_of = None
@@ -389,11 +471,16 @@ class CurvedRailTrack(ModelSlave):
         self._interface_ahead()
         if self.K_sub:
             self._interface_sub()
+        if self.lateral:
+            self._interface_lateral()
+            if self.K_sub:
+                self._interface_lateral_sub()
         return super()._get_fmu_state()
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
         self._interface_of = self._ahead_of = self._sub_of = self._next_of = None
+        self._lat_of = self._lat_sub_of = None
         self._C_next_done = False
 
     # -- FMI -------------------------------------------------------------------------------------

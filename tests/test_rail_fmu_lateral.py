@@ -29,6 +29,7 @@ DT = 5e-4
 F = np.array([70e3, 65e3])
 FY = np.array([10e3, -4e3])
 STEPS = 150                 # 2.08 m of travel: each wheel over three bays and more
+K_SUB = 4                   # the FMU's substep interface (built in; off unless coupling.substeps = 4)
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +48,7 @@ def fmu(params, tmp_path_factory):
     from railcosim.build import build_rail_fmu
 
     out = tmp_path_factory.mktemp("fmu_lateral")
-    path = build_rail_fmu(params, N, out, static_forces=F, lateral=True, static_lateral_forces=FY)
+    path = build_rail_fmu(params, N, out, static_forces=F, lateral=True, static_lateral_forces=FY, substeps=K_SUB)
     return path, read_model_description(path), extract(path, unzipdir=str(out / "x"))
 
 
@@ -163,6 +164,115 @@ def test_the_fmu_steps_the_engine_bit_for_bit_and_its_interface_holds(params, fm
     assert np.array_equal(np.array(out), ref)
     pred = u_free + C * F
     assert np.abs(pred - ref[-1, :2]).max() < 1e-9 * np.abs(ref[-1, :2]).max()
+
+
+def _changed(F_last, Fy_last, i, rng, L):
+    """Wheel i's forces changed (vertical ones over L internal steps, lateral), the other wheel's
+    held at their last values: the interface model is exact for exactly that."""
+    F_seq = np.repeat(np.asarray(F_last, dtype=float)[None], L, axis=0)
+    F_seq[:, i] *= 1.0 + 0.3 * rng.standard_normal(L)
+    Fy = np.array(Fy_last, dtype=float)
+    Fy[i] = 0.4 * Fy[i] + 3e3
+    return F_seq, Fy
+
+
+def test_the_interface_model_in_both_planes_is_the_next_step(params):
+    # The 2x2 (vertical-lateral) interface model at each wheel (TrackUnderTrain.interface_lateral
+    # with interface / interface_substeps) against the steps themselves: from a state after 40
+    # steps of varying forces, wheel i's vertical force changed over L internal steps (held, or
+    # varying from step to step) and its lateral force changed, the other wheel's held:
+    #   u after step m = u_free_sub[m] + sum_j C_sub[m,j] F_j + C_zy_sub[m] (Fy - Fy_last),
+    #   uy at the end  = uy_free + C_yy Fy + sum_j C_yz_sub[j] (F_j - F_last).
+    # The steps go through the tail-fitted convolution (u) and the gather (uy), the model through
+    # the kernels' first lags: tolerance 1e-12 of the value (rounding; measured 6e-16).
+    # Independent check: Maxwell-Betti reciprocity of the cross terms, C_zy (vertical per lateral
+    # force) = C_yz (lateral per vertical force), exact for the rail at rest; here the pair moves
+    # with the train (the moving-frame kernels are reciprocal only with the speed reversed) by
+    # 8-25 mm over the 1-3 steps, 1-4 % of a bay; measured 2.6e-4..1.1e-3, tolerance 5e-3.
+    tr = TrackUnderTrain({**params, "lateral": 1}, N)
+    tr.set_lateral_forces(FY)
+    tr.initialize(F)
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        tr.step(DT, F * (1.0 + 0.05 * rng.standard_normal(N)))
+    F_last, Fy_last = F * 1.01, FY.copy()
+    tr.step(DT, F_last)
+    start = tr.get_state()
+    worst, recip = 0.0, 0.0
+    for L in (1, 3):
+        u_free, C = tr.interface(L * tr.dt, F_last)
+        u_free_sub, G = tr.interface_substeps(L, F_last)
+        uy_free, C_yy, C_yz_sub, C_zy_sub = tr.interface_lateral(L, F_last)
+        C_zy, C_yz = C_zy_sub[:, -1], C_yz_sub.sum(axis=1)
+        recip = max(recip, np.abs(C_zy / C_yz - 1.0).max())
+        for i in range(N):
+            F_seq, Fy = _changed(F_last, Fy_last, i, rng, L)
+            tr.set_state(start)                            # held over the L steps
+            tr.set_lateral_forces(Fy)
+            tr.step(L * tr.dt, F_seq[0])
+            u = u_free[i] + C[i] * F_seq[0, i] + C_zy[i] * (Fy[i] - Fy_last[i])
+            uy = uy_free[i] + C_yy[i] * Fy[i] + C_yz[i] * (F_seq[0, i] - F_last[i])
+            worst = max(worst, abs(tr.u[i] - u) / abs(tr.u[i]), abs(tr.uy[i] - uy) / abs(tr.uy[i]))
+            tr.set_state(start)                            # varying over the L steps
+            tr.set_lateral_forces(Fy)
+            u_seq = tr.step_sequence(F_seq)[:, i]
+            u = u_free_sub[:, i] + G[:, :, i] @ F_seq[:, i] + C_zy_sub[i] * (Fy[i] - Fy_last[i])
+            uy = uy_free[i] + C_yy[i] * Fy[i] + C_yz_sub[i] @ (F_seq[:, i] - F_last[i])
+            worst = max(worst, np.abs(u_seq - u).max() / abs(tr.u[i]), abs(tr.uy[i] - uy) / abs(tr.uy[i]))
+        tr.set_state(start)
+    print(f"interface model against the steps: {worst:.2e} of the value; C_zy/C_yz - 1 up to {recip:.2e}")
+    assert worst < 1e-12
+    assert recip < 5e-3
+
+
+def test_the_fmu_lateral_interface_holds_over_substeps(params, fmu):
+    # The FMU's lateral interface variables with the substep interface on (coupling.substeps = 4):
+    # from a state after 20 steps of constant forces, wheel 1's F_sub varied and Fy[1] changed
+    # (wheel 2's held), the outputs after the step against the FMU's own promise:
+    #   u_sub[1,k] = u_free_sub[1,k] + sum_j C_sub[1,k,j] F_sub[1,j] + C_zy_sub[1,k] (Fy[1] - Fy_last)
+    #   uy[1]      = uy_free[1] + C_yy[1] Fy[1] + sum_k C_yz_sub[1,k] (F_sub[1,k] - F_last),
+    # and the one-step variables C_zy[1], C_yz[1] = the substep ones summed over the held force.
+    # Tolerance 1e-9 of the value (rounding of sums of ~1e3 terms, as the vertical test above).
+    path, md, unzipped = fmu
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    units = {v.name: v.unit for v in md.modelVariables}
+    assert units["C_zy[1]"] == "m/N" and units["uy_free[2]"] == "m" and units["C_yz_sub[2,4]"] == "m/N"
+    K = K_SUB
+    get = (lambda names: np.array(s.getReal([vr[x] for x in names])))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="rail3d_sub")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setInteger([vr["coupling.substeps"]], [K])
+    s.setReal([vr[f"F[{i}]"] for i in (1, 2)], list(F))
+    s.setReal([vr[f"Fy[{i}]"] for i in (1, 2)], list(FY))
+    s.exitInitializationMode()
+    F_sub = [vr[f"F_sub[{i},{k}]"] for i in (1, 2) for k in range(1, K + 1)]
+    for n in range(20):
+        s.setReal(F_sub, list(np.repeat(F, K)))
+        s.doStep(n * K * DT, K * DT)
+    u_free = get([f"u_free_sub[1,{k}]" for k in range(1, K + 1)])
+    C_sub = np.zeros((K, K))
+    for k in range(K):
+        C_sub[k, :k + 1] = get([f"C_sub[1,{k + 1},{j}]" for j in range(1, k + 2)])
+    C_zy_sub, C_yz_sub = (get([f"{x}[1,{k}]" for k in range(1, K + 1)]) for x in ("C_zy_sub", "C_yz_sub"))
+    uy_free, C_yy = get(["uy_free[1]", "C_yy[1]"])
+    C_zy, C_yz = get(["C_zy[1]", "C_yz[1]"])
+    F_seq, Fy = _changed(F, FY, 0, np.random.default_rng(5), K)
+    s.setReal(F_sub, list(F_seq.T.ravel()))
+    s.setReal([vr["Fy[1]"], vr["Fy[2]"]], list(Fy))
+    s.doStep(20 * K * DT, K * DT)
+    u_sub = get([f"u_sub[1,{k}]" for k in range(1, K + 1)])
+    uy = get(["uy[1]"])[0]
+    s.terminate()
+    s.freeInstance()
+    pred_u = u_free + C_sub @ F_seq[:, 0] + C_zy_sub * (Fy[0] - FY[0])
+    pred_uy = uy_free + C_yy * Fy[0] + C_yz_sub @ (F_seq[:, 0] - F[0])
+    print("u_sub, predicted:", u_sub, pred_u, "uy, predicted:", uy, pred_uy)
+    assert np.abs(u_sub - pred_u).max() < 1e-9 * np.abs(u_sub).max()
+    assert abs(uy - pred_uy) < 1e-9 * abs(uy)
+    assert C_zy == pytest.approx(C_zy_sub[-1], rel=1e-12) and C_yz == pytest.approx(C_yz_sub.sum(), rel=1e-12)
 
 
 def test_the_fmu_ships_every_table_it_reads(params, tmp_path, monkeypatch):

@@ -235,7 +235,10 @@ def rail_units(n_wheels: int, substeps: int = 0, lateral: bool = False) -> dict[
 
     units = {p.name: p.unit for p in RAIL_PARAMETERS + (LATERAL_PARAMETERS if lateral else ()) if not p.integer}
     if lateral:
-        units.update({f"{x}[{i}]": u for i in range(1, n_wheels + 1) for x, u in (("Fy", "N"), ("uy", "m"))})
+        units.update({f"{x}[{i}]": u for i in range(1, n_wheels + 1)
+                      for x, u in (("Fy", "N"), ("uy", "m"), ("uy_free", "m"), ("C_yy", "m/N"), ("C_zy", "m/N"),
+                                   ("C_yz", "m/N"))})
+        units.update(substep_units({"C_zy_sub": "m/N", "C_yz_sub": "m/N"}, {}, n_wheels, substeps))
         units.update({"obs.uy": "m", "obs.vy": "m/s", "obs.ay": "m/s2"})
         for k in range(1, substeps + 1):
             units.update({f"obs.uy_sub[{k}]": "m", f"obs.vy_sub[{k}]": "m/s", f"obs.ay_sub[{k}]": "m/s2"})

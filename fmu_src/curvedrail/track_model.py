@@ -409,6 +409,66 @@ class TrackUnderTrain:
             u_free += (Cs * F_last[c._slot_src]).sum(axis=1)
         return (u_free[:nw], C[:nw]) if self.lateral else (u_free, C)
 
+    def interface_lateral(self, steps: int, F_last) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The lateral rows and columns of the interface model at each wheel (both planes): over
+        the next ``steps`` internal steps, with every other wheel's forces held at their last
+        values (``F_last`` and the lateral forces now set, ``self.Fy``),
+
+            u after step m  = u_free_sub[m] + Σ_{j ≤ m} C_sub[m, j] F_j + C_zy_sub[m] (Fy − Fy_last)
+            uy at the end   = uy_free + C_yy Fy + Σ_j C_yz_sub[j] (F_j − F_last)
+
+        per wheel, F_j its vertical force over step j, Fy its lateral force over the steps
+        (:meth:`interface` and :meth:`interface_substeps` give the vertical rows u_free, C, with
+        the wheel's own lateral force held at Fy_last). Each plane's free response holds the
+        wheel's force of the other plane at its last value, so either plane's model serves alone.
+
+        Returns uy_free (m, (n,)): uy at the end with the wheel's own lateral force zero and its
+        vertical force held at F_last; C_yy (m/N, (n,)); C_yz_sub (m/N, (n, steps)): uy at the end
+        per unit vertical force over step j; C_zy_sub (m/N, (n, steps)): u after step m per unit
+        lateral force over the steps up to m. For forces held over the whole step the one-step
+        model is C_zy = C_zy_sub[:, -1], C_yz = C_yz_sub.sum(axis=1)."""
+        if not self.lateral:
+            raise v.ParameterError("the lateral interface model needs the rail in both planes (lateral = 1)")
+        c, n, L = self.conv, self.n, int(steps)
+        if not 1 <= L <= c.fine:
+            raise v.ParameterError(f"coupling.substeps = {L!r} is invalid: must be in [1, {c.fine}] "
+                                   f"(the exact part of the rail's kernels)")
+        M, k = self.table.M, c.k
+        F_full = self._full(np.asarray(F_last, dtype=float))
+        # C_zy_sub: the vertical receivers' kernels of their own lateral source (exact first lags)
+        wheels = np.arange(n)
+        lat_slot = c._slot_src[:n] == (wheels + n)[:, None]
+        slot = np.argmax(lat_slot, axis=1)
+        rows = c._rows[(k + np.arange(L)) % M][:, wheels, slot]                     # (j, n): source at step j
+        lag = np.arange(L)[:, None] - np.arange(L)[None, :]                          # [m, j] = m − j
+        Kzy = np.where(lag[:, :, None] >= 0, c._Kfine[rows[None, :, :], np.maximum(lag, 0)[:, :, None]], 0.0)
+        C_zy_sub = (Kzy.sum(axis=1) * lat_slot.any(axis=1)).T                       # (n, m)
+        # uy: the gather's kernels at the end of the steps (step k_end), the own sources' columns
+        g, H = self.gather_uy, self.history
+        k_end = k - 1 + L
+        q = (g.offset[g.slot_src] + k_end) % M                                       # (n, S)
+        own_y, own_z = g.slot_src == (wheels + n)[:, None], g.slot_src == wheels[:, None]
+        own_y &= g.slot_cls >= 0
+        own_z &= g.slot_cls >= 0
+
+        def own_kernel(mask):       # D[cls, q, 0 .. L−1] of the own source in mask (zero if pruned)
+            s = np.argmax(mask, axis=1)
+            D = g.D[g.slot_cls[wheels, s], q[wheels, s], :L]
+            return D * mask.any(axis=1)[:, None]
+
+        C_yy = own_kernel(own_y).sum(axis=1)
+        C_yz_sub = own_kernel(own_z)[:, ::-1].copy()         # lag L − 1 − j for the force over step j
+        # uy_held: every force (the wheel's own too) held at its last value over the L steps,
+        # through the gather on the history with those steps pushed (and taken back)
+        p, cols = H.p, (H.p - 1 - np.arange(L)) % H.mem
+        saved = H.H[:, cols].copy()
+        H.push(np.repeat(F_full[:, None], L, axis=1))
+        uy_held = g.value(H, k_end)
+        H.H[:, cols] = H.H[:, cols + H.mem] = saved
+        H.p = p
+        uy_free = uy_held - C_yy * self.Fy
+        return uy_free, C_yy, C_yz_sub, C_zy_sub
+
     def interface_ahead(self, F_last) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Affine model of the step after next (steps of one internal step), for a master that runs
         the vehicle one step ahead of the rail: u at its end ≈ u_free2 + C_lag1 · F_next + C2 · F_after
