@@ -76,6 +76,11 @@ def _roughness_types():
     return tuple(ROUGHNESS_TYPES)
 
 
+def _roll_keys():
+    from .two_rails import ROLL_KEYS
+    return ROLL_KEYS
+
+
 def _algorithms():
     from .pipelined import ALGORITHMS
 
@@ -118,7 +123,8 @@ CASE_KEYS: dict = {
               Key("support", TABLE), Key("length_m", NUMBER, core="beam.length_m", limits=(None, 1e4)),
               Key("left", STRING, _end_conditions, core="beam.left"),
               Key("right", STRING, _end_conditions, core="beam.right"),
-              Key("cant_m", NUMBER, limits=(-0.3, 0.3)), Key("rail_distance_m", NUMBER, limits=(0.5, 2.5))),
+              Key("cant_m", NUMBER, limits=(-0.3, 0.3)), Key("rail_distance_m", NUMBER, limits=(0.5, 2.5)),
+              Key("rails", INTEGER)),                      # 1 or 2: railcosim.two_rails
     "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E_Pa", limits=(1e8, 1e13)), Key("nu", NUMBER, core="rail.nu"),
                    Key("rho_kg_per_m3", NUMBER, core="rail.rho_kg_per_m3", limits=(10.0, 1e5)),
                    Key("A_m2", NUMBER, core="rail.A_m2", limits=(1e-5, 50.0)),
@@ -150,11 +156,13 @@ CASE_KEYS: dict = {
     "train": (Key("cars", STRING), Key("axle_load_N", NUMBER, core="axle_load_N", limits=(None, 1e6)),
               Key("speed_m_per_s", NUMBER, core=("speed", "speed_m_per_s"), limits=(None, 150.0)),
               Key("front_position_m", NUMBER, core="s_front"),
-              Key("contact_offset_m", NUMBER, core="wheel.e[1]_m")),
+              Key("contact_offset_m", NUMBER, core="wheel.e[1]_m"), Key("roll", TABLE)),
+    "train.roll": lambda: tuple(Key(k, NUMBER) for k in _roll_keys()),   # railcosim.two_rails.ROLL_KEYS
     "roughness": (Key("type", STRING, _roughness_types), Key("seed", INTEGER, core="roughness.seed"),
                   Key("scale", NUMBER, core="roughness.scale", limits=(None, 100.0)), Key("length_m", NUMBER, core="roughness.length"),
                   Key("dx_m", NUMBER, core="roughness.dx"), Key("fra_class", INTEGER, core="roughness.fra_class"),
-                  Key("file", STRING, core="roughness.file")),
+                  Key("file", STRING, core="roughness.file"),
+                  Key("rails", STRING, ("same", "independent"))),     # two rails: railcosim.two_rails
     "observation": (Key("position_m", NUMBER, core="obs.s_m"),
                     Key("contact_patch_m", NUMBER, core="obs.contact_patch_m")),
     "simulation": (Key("dt_s", NUMBER), Key("substeps", INTEGER, core="simulation.substeps"),

@@ -221,6 +221,10 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
     if form is not None:
         case = {**case, "coupling": {**case.get("coupling", {}), "form": form}}
+    from .two_rails import rails_of
+    if rails_of(case) == 2:
+        from .two_rails import run_two_rail_simulation
+        return run_two_rail_simulation(case, out_dir, algorithm, step, duration, record_every, progress, fmu_dir, csv)
     if _build.form_of(case) == "contact":
         from .contact_form import run_contact_simulation
         return run_contact_simulation(case, out_dir, algorithm, step, duration, record_every, progress, fmu_dir, csv)
@@ -399,8 +403,16 @@ def check_simulation(case: dict, algorithm=None, step=None, duration=None, subst
     _build.check_fmu_inputs(case)
     sim = case.get("simulation", {})
     form = form if form is not None else form_of(case)
+    from .two_rails import check_two_rails, rails_of, vehicle_parameters
+    if rails_of(case) == 2:
+        check_two_rails({**case, "coupling": {**case.get("coupling", {}), "form": form}})
+        vehicle_parameters(case)
     if form == "contact":
-        return _check_contact(case, algorithm, step, duration, record_every, fl)
+        out = _check_contact(case, algorithm, step, duration, record_every, fl)
+        if rails_of(case) == 2 and algorithm is None:      # railcosim.two_rails' default
+            out["algorithm"] = sim.get("algorithm") if sim.get("algorithm") in ("jacobi", "gauss-seidel") else \
+                "gauss-seidel"
+        return out
     name, alg = _source(fl["algorithm"], algorithm, "algorithm", sim, "gauss-seidel")
     if alg not in ALGORITHMS:
         raise cases.ParameterError(f"{name} = {alg!r} is invalid: must be one of {list(ALGORITHMS)}")

@@ -1,0 +1,143 @@
+"""pythonfmu entry script of the whole-car vehicle FMU on both rails (contact-in-track form; no physics here).
+
+The train on two rails without contact (curvedrail.vehicle2s.ForceDrivenTrain2s: bounce, pitch
+and roll of carbodies, bogies and wheelsets, the load transfer of a curve with cant): the contact
+forces of each rail come in from one CurvedRailTrackContact instance per rail, which holds the
+Hertz contact and the roughness of its rail (docs/two-rails.md).
+
+Variables (wheels i = 1..N per side from the front, left wheel i and right wheel i on one wheelset,
+sides looking forwards; cars k = 1..n_cars, bogies j = 1, 2; displacements positive down, pitch
+nose down, roll positive right side down):
+  inputs      F_left[i], F_right[i]  contact force at wheel i of the left / right rail (N, pressing the
+                          rail down), held over the step
+  outputs     z_left[i], v_left[i], z_right[i], v_right[i]  displacement and velocity of the wheel's
+                          contact point (m, m/s; the train starts in static equilibrium on rigid rails,
+                          which the rail FMUs take as the static positions)
+              car[k].a_carbody, car[k].a_pitch, car[k].bogie[j].a, car[k].bogie[j].a_pitch,
+              car[k].phi_carbody, car[k].bogie[j].phi (rad), car[k].a_roll (rad/s2)
+  parameters  as MetroTrainContact, and wheelset.b0, susp.b_*, the heights and roll inertias,
+              curve.radius, curve.cant, curve.inner_side (curvedrail.vehicle2s.TWO_SIDED_PARAMETERS)
+Status: an invalid parameter gives fmi2Fatal at fmi2ExitInitializationMode, a NaN/inf force
+fmi2Discard at fmi2DoStep (logged).
+"""
+import json
+from pathlib import Path
+
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial
+
+from curvedrail._validate import ParameterError
+from curvedrail.train_model import TRAIN_PARAMETERS, metro_defaults
+from curvedrail.vehicle2s import NDOF_CAR_2S, TWO_SIDED_PARAMETERS, ForceDrivenTrain2s, two_sided_defaults
+from curvedrail_fmi import ModelSlave
+
+CONFIG = "MetroTrainTwoRails.json"
+SIDES = ("left", "right")
+
+
+class MetroTrainTwoRails(ModelSlave):
+    author = "curvedrail contributors"
+    description = ("Metro train on both rails (bounce, pitch and roll; load transfer in a canted curve) without "
+                   "contact: each rail's contact forces in, its wheels' displacements out")
+    version = "0.1.0"
+    STATE = ("_F_left", "_F_right", "_z_left", "_v_left", "_z_right", "_v_right", "_acc", "_roll_acc")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        cfg = {}
+        if self.resources and (Path(self.resources) / CONFIG).exists():
+            cfg = json.loads((Path(self.resources) / CONFIG).read_text())
+        nc = self.n_cars = int(cfg.get("n_cars", 1))
+        n = self.n = 4 * nc
+        self.p = {**metro_defaults(), **two_sided_defaults()}
+        self.p.update(cfg.get("parameters", {}))
+        self.model = None
+        try:
+            start = ForceDrivenTrain2s(self.p, nc)
+            out = [start.F_static_left, start.F_static_right, start.z_left, start.v_left, start.z_right,
+                   start.v_right]
+            out = [x.tolist() for x in out]
+        except ParameterError:
+            out = [[0.0] * n for _ in range(6)]
+        self._F_left, self._F_right, self._z_left, self._v_left, self._z_right, self._v_right = out
+        self._acc = [0.0] * (9 * nc)       # per car: 6 accelerations of the vertical DOFs, 3 rolls
+        self._roll_acc = [0.0] * nc
+        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
+        for spec in TRAIN_PARAMETERS + TWO_SIDED_PARAMETERS:
+            self._parameter(spec, {"int": Integer, "str": String, "real": Real}[spec.kind])
+        for side in SIDES:
+            lst = getattr(self, f"_F_{side}")
+            for i in range(n):
+                self.register_variable(Real(f"F_{side}[{i + 1}]", causality=C.input, variability=V.continuous,
+                                            description=f"Contact force at wheel {i + 1} of the {side} rail, positive "
+                                                        f"pressing the rail down (pushing the wheel up), held over the step",
+                                            getter=self._get(lst, i), setter=self._set(lst, i)))
+        outs = []
+        for side in SIDES:
+            outs += [(f"z_{side}[{i + 1}]", f"Displacement of the contact point of wheel {i + 1} on the {side} rail, "
+                      f"positive down", getattr(self, f"_z_{side}"), i) for i in range(n)]
+            outs += [(f"v_{side}[{i + 1}]", f"Velocity of the contact point of wheel {i + 1} on the {side} rail, "
+                      f"positive down", getattr(self, f"_v_{side}"), i) for i in range(n)]
+        for k in range(nc):
+            c, a = f"car[{k + 1}]", 9 * k
+            outs += [(f"{c}.a_carbody", "Carbody bounce acceleration, positive down", self._acc, a),
+                     (f"{c}.a_pitch", "Carbody pitch acceleration, positive nose down", self._acc, a + 1)]
+            for j in range(2):
+                outs += [(f"{c}.bogie[{j + 1}].a", f"Bogie {j + 1} bounce acceleration, positive down", self._acc,
+                          a + 2 + 2 * j),
+                         (f"{c}.bogie[{j + 1}].a_pitch", f"Bogie {j + 1} pitch acceleration, positive nose down",
+                          self._acc, a + 3 + 2 * j)]
+            outs += [(f"{c}.phi_carbody", "Carbody roll relative to the track plane, positive right side down",
+                      self._acc, a + 6)]
+            outs += [(f"{c}.bogie[{j + 1}].phi", f"Bogie {j + 1} roll relative to the track plane, positive right "
+                      f"side down", self._acc, a + 7 + j) for j in range(2)]
+        for k in range(nc):
+            outs.append((f"car[{k + 1}].a_roll", "Carbody roll acceleration, positive right side down", self._roll_acc, k))
+        for name, desc, lst, i in outs:
+            self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
+                                        description=desc, getter=self._get(lst, i)))
+
+    def _parameter(self, spec, cls):
+        conv = {Integer: int, Real: float, String: str}[cls]
+        p = self.p
+
+        def getter():
+            return conv(p[spec.name])
+
+        def setter(value):
+            p[spec.name] = conv(value)
+
+        desc = f"{spec.description} ({spec.unit})" if spec.unit else spec.description
+        self.register_variable(cls(spec.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                                   initial=Fmi2Initial.exact, description=desc, getter=getter, setter=setter))
+
+    def _publish(self):
+        m, mod = self.model, self.model.model
+        self._z_left[:], self._v_left[:] = m.z_left.tolist(), m.v_left.tolist()
+        self._z_right[:], self._v_right[:] = m.z_right.tolist(), m.v_right.tolist()
+        acc = m.integrator.accelerations()
+        q = m.integrator.x[:mod.ndof]
+        vals = []
+        for k in range(self.n_cars):
+            base = NDOF_CAR_2S * k
+            vals += acc[base:base + 6].tolist()
+            vals += [float(q[mod.carbody_roll_dofs[k]])] + q[mod.bogie_roll_dofs[2 * k:2 * k + 2]].tolist()
+        self._acc[:] = vals
+        self._roll_acc[:] = acc[mod.carbody_roll_dofs].tolist()
+
+    def exit_initialization_mode(self):
+        try:
+            self.model = ForceDrivenTrain2s(self.p, self.n_cars)
+        except ParameterError as exc:
+            self.log_error(f"invalid parameter: {exc}")
+            raise
+        self._publish()
+
+    def do_step(self, current_time, step_size):
+        try:
+            self.model.step(step_size, self._F_left, self._F_right)
+        except ParameterError as exc:
+            self.log_error(f"t = {current_time:.9g} s: {exc}")
+            return False
+        self._publish()
+        return True
