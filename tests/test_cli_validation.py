@@ -89,6 +89,8 @@ def heavy_steps_replaced():
             mp.setattr(contact_form, "ensure_contact_fmus", _stop("simulate"))
         except (ImportError, AttributeError):
             pass
+        from railcosim import two_rails
+        mp.setattr(two_rails, "ensure_fmus", _stop("simulate"))
         yield
 
 

@@ -400,13 +400,13 @@ def check_simulation(case: dict, algorithm=None, step=None, duration=None, subst
     fl = {"algorithm": "--algorithm", "step": "--step", "duration": "--duration", "substeps": "--substeps",
           "record_every": "--record-every", **(flags or {})}
     cases.check_keys(case)
-    _build.check_fmu_inputs(case)
-    sim = case.get("simulation", {})
     form = form if form is not None else form_of(case)
     from .two_rails import check_two_rails, rails_of, vehicle_parameters
     if rails_of(case) == 2:
         check_two_rails({**case, "coupling": {**case.get("coupling", {}), "form": form}})
         vehicle_parameters(case)
+    _build.check_fmu_inputs(case)
+    sim = case.get("simulation", {})
     if form == "contact":
         out = _check_contact(case, algorithm, step, duration, record_every, fl)
         if rails_of(case) == 2 and algorithm is None:      # railcosim.two_rails' default

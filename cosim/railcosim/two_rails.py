@@ -103,7 +103,7 @@ def vehicle_parameters(case: dict) -> tuple[dict, int]:
     roll = case.get("train", {}).get("roll", {})
     p.update({ROLL_PARAMETERS[k]: float(x) for k, x in roll.items()})
     try:
-        validate_two_sided(p)
+        p = validate_two_sided(p)
     except cases.ParameterError as exc:
         msg = str(exc)
         for key, name in ROLL_PARAMETERS.items():
