@@ -124,7 +124,11 @@ def _check_simulate(args) -> None:
     from .simulate import check_simulation
 
     if args.case is None:                     # demo
-        args.case = "metro_r400_lateral" if getattr(args, "lateral", False) else "metro_r400"
+        if getattr(args, "lateral", False) and getattr(args, "two_rails", False):
+            raise cases.ParameterError("--lateral and --two-rails are invalid together: the two rails are vertical "
+                                       "for now (choose one)")
+        args.case = ("metro_r400_lateral" if getattr(args, "lateral", False) else
+                     "metro_r400_two_rails" if getattr(args, "two_rails", False) else "metro_r400")
     case = _load(args)
     check_simulation(case, args.algorithm, args.step, args.duration, args.substeps, args.record_every,
                      form=getattr(args, "form", None))
@@ -232,7 +236,19 @@ def _simulate(args) -> int:
 
 
 def _demo(args) -> int:
-    return _simulate(args)          # args.case: the metro_r400 case (set by _check_simulate)
+    if not getattr(args, "two_rails", False):
+        return _simulate(args)      # args.case: the metro_r400 case (set by _check_simulate)
+    # both rails: the case's design cant (75 mm) and no cant (cant deficiency), side by side
+    import copy
+    rc, out = 0, args.out
+    for sub, cant in (("cant_75mm", None), ("cant_0mm", 0.0)):
+        case = copy.deepcopy(args.case)
+        if cant is not None:
+            case["track"]["cant_m"] = cant
+        args.case, args.out = case, out / sub
+        print(f"-- {sub}")
+        rc = max(rc, _simulate(args))
+    return rc
 
 
 def _add_simulate(sub, name, help_text, with_case=True):
@@ -257,6 +273,10 @@ def _add_simulate(sub, name, help_text, with_case=True):
         p.add_argument("--lateral", action="store_true",
                        help="the rail in both planes (metro_r400_lateral: lateral curving forces, the rail head's "
                             "lateral motion; the first run computes its tables, some 9 minutes)")
+        p.add_argument("--two-rails", action="store_true",
+                       help="both rails of the curve (metro_r400_two_rails: the whole car rolling on the inner and "
+                            "the outer rail, with the design cant of 75 mm and without cant, in DIR/cant_75mm and "
+                            "DIR/cant_0mm)")
     p.set_defaults(func=_simulate if with_case else _demo, check=_check_simulate, case=None)
 
 

@@ -18,6 +18,11 @@ def build_fmus(case_name, out_dir: Path, ship_greens: bool = True, forms=None) -
     from curvedrail.vehicle import VehicleModel
 
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
+    from . import two_rails
+    if two_rails.rails_of(case) == 2:          # both rails: the contact form, the two-rail vehicle
+        built = two_rails.build_two_rail_fmus(case, out_dir, ship_greens=ship_greens)
+        return {"rail_contact": built["rail"], "vehicle_two_rails": built["vehicle"],
+                "ssp_two_rails": two_rails.write_ssp(built, Path(out_dir) / two_rails.ARCHIVE, case)}
     forms = [build.form_of(case)] if forms is None else list(forms)
     out = {}
     if "force" in forms:

@@ -118,24 +118,29 @@ def _register_namespaces():
 
 
 def system_structure(fmus: dict, step: float, stop_time: float, start_time: float = 0.0,
-                     name: str = "CurvedRailCosim") -> ET.Element:
-    """The SystemStructure.ssd tree of the rail and vehicle FMUs (paths or model descriptions)."""
+                     name: str = "CurvedRailCosim", components: dict | None = None, con=None) -> ET.Element:
+    """The SystemStructure.ssd tree of the rail and vehicle FMUs (paths). ``components``:
+    component name -> key of ``fmus`` (default: rail, vehicle); ``con``: the connections
+    (start element, start connector, end element, end connector), default :func:`coupling`."""
     _register_namespaces()
     mds = {k: read_model_description(str(p)) for k, p in fmus.items()}
-    n = sum(1 for v in mds["rail"].modelVariables if v.name.startswith(("F[", "z_wheel[")) and v.causality == "input")
-    con = coupling(mds["vehicle"], n, mds["rail"])
+    components = components or {"rail": "rail", "vehicle": "vehicle"}
+    if con is None:
+        n = sum(1 for v in mds["rail"].modelVariables if v.name.startswith(("F[", "z_wheel[")) and v.causality == "input")
+        con = coupling(mds["vehicle"], n, mds["rail"])
     root = ET.Element(f"{{{SSD}}}SystemStructureDescription", {"version": "1.0", "name": name})
     system = ET.SubElement(root, f"{{{SSD}}}System", {
         "name": "PassBy", "description": "Flexible curved rail (CurvedRailTrack) under a metro train (MetroTrain), "
-                                         "coupled through the wheel/rail contact forces and rail displacements"})
+                                         "coupled through the wheel/rail contact forces and rail displacements"
+                                         + ("; both rails of the curve" if len(components) > 2 else "")})
     elements = ET.SubElement(system, f"{{{SSD}}}Elements")
     used = {}
     for s, sv, d, dv in con:
         used.setdefault(s, {})[sv] = "output"
         used.setdefault(d, {})[dv] = "input"
-    for comp in ("rail", "vehicle"):
-        md = mds[comp]
-        fname = Path(fmus[comp]).name
+    for comp, key in components.items():
+        md = mds[key]
+        fname = Path(fmus[key]).name
         e = ET.SubElement(elements, f"{{{SSD}}}Component", {
             "name": comp, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{fname}",
             "description": md.description or ""})

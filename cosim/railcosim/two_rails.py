@@ -166,6 +166,48 @@ def build_two_rail_fmus(case: dict, out_dir: Path, ship_greens: bool = True) -> 
     return {"rail": rail, "vehicle": vehicle, "rail_parameters": diffs}
 
 
+ARCHIVE = "CurvedRailCosimTwoRails.ssp"
+
+
+def write_ssp(built: dict, path: Path, case: dict) -> Path:
+    """The two-rail system as an SSP 1.0 archive (railcosim.ssp's layout): components rail_left,
+    rail_right (both the one rail FMU, each with its rail's parameter set) and vehicle, wired for
+    a Jacobi fixed-step master (the rails' F_end to the vehicle), the communication step of the case."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from fmpy import read_model_description
+
+    from . import ssp
+
+    fmus = {"rail": built["rail"], "vehicle": built["vehicle"]}
+    n = sum(1 for v in read_model_description(str(fmus["rail"])).modelVariables if v.name.startswith("z_wheel["))
+    con = [(c.src, c.src_var, c.dst, c.dst_var) for c in connections(n, "jacobi")]
+    comps = {"rail_left": "rail", "rail_right": "rail", "vehicle": "vehicle"}
+    T = float(case.get("simulation", {}).get("duration_s") or 0.0) or cases.default_duration(case)
+    root = ssp.system_structure(fmus, build.contact_steps(case)[1], T, name="CurvedRailCosimTwoRails",
+                                components=comps, con=con)
+    pv, n_cars = vehicle_parameters(case)
+    rails = rail_parameters(case, static_loads(pv, n_cars))
+    for p in rails.values():                     # a roughness file travels inside the rail FMU
+        if p.get("roughness.file"):
+            p["roughness.file"] = Path(p["roughness.file"]).name
+    values = {"rail_left": rails["left"], "rail_right": rails["right"], "vehicle": pv}
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        ET.indent(root)
+        z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+        for comp, key in comps.items():
+            ps = ssp.parameter_set(read_model_description(str(fmus[key])), comp, values[comp])
+            ET.indent(ps)
+            z.writestr(f"resources/{comp}.ssv", ET.tostring(ps, encoding="UTF-8", xml_declaration=True))
+        for key in ("rail", "vehicle"):
+            z.write(fmus[key], f"resources/{Path(fmus[key]).name}", compress_type=zipfile.ZIP_STORED)
+    tmp.replace(path)
+    return path
+
+
 def vehicle_units(n_cars: int) -> dict[str, str]:
     from curvedrail.train_model import TRAIN_PARAMETERS
     from curvedrail.vehicle2s import TWO_SIDED_PARAMETERS
@@ -268,7 +310,7 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
                             duration: float | None = None, record_every: int | None = None, progress: bool = True,
                             fmu_dir: Path | None = None, csv: bool = False):
     """``curvedrail simulate`` of a two-rail case: results of both rails, their spectra, a plot."""
-    from .outcome import SimulationResult, summarize, unpack_dirs, wall_split
+    from .outcome import summarize, unpack_dirs, wall_split
     from .results import write_csv, write_metadata, write_results
 
     check_two_rails(case)
@@ -340,7 +382,34 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
         plot_two_rails(out_dir, cols, summary, bands)
     except Exception as exc:                # the results are out; a plot failure is reported, not raised
         summary["plot_error"] = repr(exc)
-    return SimulationResult(out_dir, cols, summary, report)
+    return TwoRailResult(out_dir, cols, summary, report)
+
+
+class TwoRailResult:
+    """What :func:`run_two_rail_simulation` returns: out_dir, columns, summary (``summary['rails']``
+    per rail as railcosim.outcome.summarize's), the master's report."""
+
+    def __init__(self, out_dir, columns, summary, report):
+        self.out_dir, self.columns, self.summary, self.report = out_dir, columns, summary, report
+
+    def summary_text(self) -> str:
+        s = self.summary
+        lines = [f"results in {self.out_dir}"]
+        if self.report.error:
+            lines.append(f"STOPPED EARLY: {self.report.error}")
+        if s.get("algorithm_note"):
+            lines.append(f"note: {s['algorithm_note']}")
+        lines.append(f"simulated {s['t_end_s']:.3f} s in {s['wall_s']:.1f} s wall (real-time factor "
+                     f"{s['real_time_factor']:.2f}), both rails, {s['algorithm']} at {s['step_s']:g} s; wall time: "
+                     + ", ".join(f"{k} {v:.1f} s" for k, v in s.get("wall_split_s", {}).items()))
+        for side in RAILS:
+            r = s["rails"][side]
+            lines.append(
+                f"{side} ({'inner' if side == 'left' else 'outer'}) rail: acceleration at the observation point peak "
+                f"{r['a_peak_m_per_s2']:.3g} m/s², rms {r['a_rms_m_per_s2']:.3g} m/s² ({r['a_level_dB']:.1f} dB); "
+                f"contact force {r['F_min_N'] / 1e3:.2f}..{r['F_peak_N'] / 1e3:.2f} kN, contact lost at "
+                f"{r['contact_lost_samples']} samples")
+        return "\n".join(lines)
 
 
 def plot_two_rails(out_dir: Path, cols: dict, summary: dict, bands: dict) -> Path:
