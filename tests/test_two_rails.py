@@ -165,3 +165,30 @@ def test_bad_two_rail_input_is_named_before_anything_is_built(edit, message):
     with pytest.raises(cases.ParameterError) as exc:
         check_simulation(case)
     assert message in str(exc.value)
+
+
+def test_libcosim_runs_the_two_rail_archive_like_our_master(cache, tmp_path):
+    # The two-rail SSP archive (components rail_left, rail_right: one FMU with two parameter
+    # sets; vehicle) in libcosim (its own SSP reader, initialisation and fixed-step Jacobi)
+    # against our master's Jacobi run of the same FMUs, the curve without cant, 300 steps of
+    # 1e-4 s: the contact forces on both rails equal within 1e-9 of their range (the same
+    # arithmetic in another process; the contact form is well conditioned, as the one-rail
+    # archive's test in tests/test_contact_form.py). That the right rail carries the outer load
+    # shows that libcosim applied the right rail's parameter set.
+    from libcosim_host import run_ssp
+    from railcosim.two_rails import ensure_fmus, write_ssp
+    case = _case(400.0)
+    paths = ensure_fmus(case, tmp_path / "fmus")
+    archive = write_ssp(paths, tmp_path / "two_rails.ssp", case)
+    steps, n = 300, 4
+    names = [[f"rail_{s}", [f"F[{i}]" for i in range(1, n + 1)]] for s in ("left", "right")]
+    got, slaves = run_ssp(archive, 1e-4, steps, names)
+    assert slaves == ["rail_left", "rail_right", "vehicle"]
+    ours = run_two_rail_simulation(case, tmp_path / "run", algorithm="jacobi", duration=steps * 1e-4,
+                                   fmu_dir=tmp_path / "fmus", progress=False)
+    c = ours.columns
+    ref = np.column_stack([c[f"F_contact_{s}_{i}_N"] for s in ("left", "right") for i in range(1, n + 1)])[1:]
+    diff = np.abs(got - ref).max() / np.ptp(ref)
+    print(f"libcosim vs our master, {steps} steps: {diff:.2e} of the force range")
+    assert got.shape == ref.shape and diff <= 1e-9
+    assert got[:, n:].mean() > got[:, :n].mean() + 10e3
