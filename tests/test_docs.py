@@ -184,7 +184,7 @@ def contact_fmus(tmp_path_factory):
 
 
 #: The rail FMU's variables of the build in both planes ([fmu] lateral = true) only
-LATERAL_VARIABLES = ("Fy[]", "uy[]", "obs.uy", "obs.vy", "obs.ay", "obs.uy_sub[]", "obs.vy_sub[]", "obs.ay_sub[]",
+LATERAL_VARIABLES = ("Fy[]", "uy[]", "uy_free[]", "C_yy[]", "C_zy[]", "C_yz[]", "C_zy_sub[]", "C_yz_sub[]", "obs.uy", "obs.vy", "obs.ay", "obs.uy_sub[]", "obs.vy_sub[]", "obs.ay_sub[]",
                      "rail.lateral_shear_coef", "rail.head_height", "rail.foot_height",
                      "support.lateral_k", "support.lateral_c", "support.longitudinal_k", "support.longitudinal_c",
                      "ballast.lateral_k", "ballast.lateral_c")

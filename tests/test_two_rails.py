@@ -155,6 +155,7 @@ def test_each_rail_lies_at_its_radius_with_radial_supports(cache):
     (lambda c: c["track"].update(rails=3), "[track] rails = 3 is invalid: must be 1 or 2"),
     (lambda c: c.__setitem__("coupling", {"form": "force"}), "[track] rails = 2 is invalid with coupling.form = 'force'"),
     (lambda c: c["train"].__setitem__("roll", {"bogie_cg_height_m": -0.5}), "[train.roll] bogie_cg_height_m = -0.5 is invalid"),
+    (lambda c: c["track"]["support"].update(type="double_layer"), "[track.support] type = 'double_layer' is invalid"),
     (lambda c: c["roughness"].update(rails="independent", type="file", file="x.csv"),
      "[roughness] rails = 'independent' is invalid with type = 'file'"),
 ])
@@ -192,3 +193,34 @@ def test_libcosim_runs_the_two_rail_archive_like_our_master(cache, tmp_path):
     print(f"libcosim vs our master, {steps} steps: {diff:.2e} of the force range")
     assert got.shape == ref.shape and diff <= 1e-9
     assert got[:, n:].mean() > got[:, :n].mean() + 10e3
+
+
+@pytest.fixture(scope="module")
+def curve_rough():
+    """The 400 m curve without cant, EN ISO 3095 limit roughness drawn independently for each rail
+    (seeds 3 and 4), 0.6 s from static equilibrium; the monolithic reference of it."""
+    from railcosim.two_rails import monolithic
+    case = _case(400.0, 0.0, roughness="iso3095")
+    case["roughness"].update(rails="independent", length_m=50.0)
+    return case, monolithic(case, 0.6)
+
+
+@pytest.mark.parametrize("algorithm, bound", [("gauss-seidel", 1.0), ("jacobi", 2.0)])
+def test_co_simulation_on_both_rails_against_the_monolithic_reference(cache, tmp_path, curve_rough, algorithm, bound):
+    # Issue 19: the co-simulation with both rails against the monolithic solver (curvedrail.
+    # monolithic: the car in contact coordinates, vehicle2s.ContactCoordinates, and both rails'
+    # Green's functions integrated together, the contact solved implicitly; no FMI, no master),
+    # within the one-rail targets (tests/test_contact_form.py: Gauss-Seidel 1 %, Jacobi 2 %):
+    # rms of the end-of-step contact force difference over t >= 0.1 s, all wheels of both rails,
+    # in % of the rms dynamic force. Measured: 0.54 % and 1.62 % (one rail: 0.62 %, 1.86 %).
+    case, ref = curve_rough
+    r = run_two_rail_simulation(case, tmp_path / "run", algorithm=algorithm, duration=0.6,
+                                fmu_dir=tmp_path.parent / "fmus_curve_rough", progress=False)
+    assert r.report.error is None
+    c = r.columns
+    F = np.column_stack([c[f"F_end_{s}_{i}_N"] for s in ("left", "right") for i in range(1, 5)])
+    sel = c["time_s"] >= 0.1 - 1e-12
+    d = F[sel] - ref["F"][sel]
+    err = 100 * np.sqrt(np.mean(d ** 2)) / np.sqrt(np.mean((ref["F"][sel] - ref["F_static"]) ** 2))
+    print(f"{algorithm}: {err:.3f} % of the rms dynamic force")
+    assert err <= bound

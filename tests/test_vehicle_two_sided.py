@@ -343,3 +343,44 @@ def test_force_driven_against_an_ode_solver_with_asymmetric_forces():
     dphi = sol.y[m.roll_dofs, -1] - x0[m.roll_dofs]
     assert np.abs(dphi).max() > 1e-5                      # the forces rolled the car
     assert np.abs(it.x[m.roll_dofs] - sol.y[m.roll_dofs, -1]).max() < 1e-8 * np.abs(dphi).max()
+
+
+def test_contact_coordinates_with_the_contact_integrator_against_dop853():
+    # The car on the curve in contact coordinates (ContactCoordinates: each wheelset's z_w, phi_w
+    # replaced by its two contact points' displacements, full mass matrix) stepped by the one-rail
+    # ContactIntegrator (its full-mass path) over 20 ms on rigid rails, a 20 µm bump under left
+    # wheel 2 ramped in over the first 1e-4 s. Reference: DOP853 (rtol 1e-10) of the assembled
+    # model's M q'' + C q' + K q = f - B F(B^T q + r) in the original coordinates, with the
+    # Hertz law written out. Tolerance 1e-4 of the motion from equilibrium: the integrator's hold
+    # of the Hertz remainder (quadratic over each 1e-4 s substep; measured 1e-5). Start: both in
+    # the static equilibrium, whose accelerations vanish to 1e-12.
+    from scipy.integrate import solve_ivp
+
+    from curvedrail.contact import hertz_force
+    from curvedrail.vehicle import ContactIntegrator, static_equilibrium
+    from curvedrail.vehicle2s import ContactCoordinates
+    m = one_car(Curve(400.0, 13.8889, 0.0))
+    cc = ContactCoordinates(m)
+    q, F = static_equilibrium(cc.K, cc.f_gravity, cc.wheel_dofs, cc.G)
+    assert np.allclose(F, cc.static_wheel_loads(), rtol=1e-9)
+    veh = ContactIntegrator(cc.mass, cc.C, cc.K, cc.f_gravity, cc.wheel_dofs, cc.G, F, 1e-4)
+    veh.x[:veh.n], veh.F = q, F.copy()
+    assert np.abs(veh.accelerations()).max() < 1e-12
+    nw = len(cc.wheel_dofs)
+    r = np.zeros(nw)
+    r[1] = 20e-6
+    for k in range(200):
+        veh.advance(1e-4, np.zeros(nw), np.zeros(nw), r if k else 0 * r, r)
+    G2 = np.r_[m.G, m.G]
+
+    def rhs(t, y):
+        qq, vv = y[:m.ndof], y[m.ndof:]
+        zl, zr = m.wheel_displacements(qq)
+        Fc = hertz_force(np.r_[zl, zr] + r * min(t / 1e-4, 1.0), G2)
+        return np.r_[vv, np.linalg.solve(m.M, m.f - m.C @ vv - m.K @ qq - m.B @ Fc)]
+    q_eq = cc.q_of(q)
+    sol = solve_ivp(rhs, (0.0, 0.02), np.r_[q_eq, np.zeros(m.ndof)], method="DOP853", rtol=1e-10, atol=1e-14)
+    q_ref = sol.y[:m.ndof, -1]
+    err = np.abs(cc.q_of(veh.x[:veh.n]) - q_ref).max() / np.abs(q_ref - q_eq).max()
+    print(f"contact coordinates + ContactIntegrator against DOP853: {err:.2e} of the motion")
+    assert err < 1e-4

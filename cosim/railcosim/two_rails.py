@@ -60,6 +60,10 @@ def check_two_rails(case: dict) -> None:
     if build.lateral_of(case):
         raise cases.ParameterError("[fmu] lateral = true is invalid with [track] rails = 2: both rails are vertical "
                                    "(out of plane) for now")
+    if case.get("track", {}).get("support", {}).get("type", "direct_fixation") != "direct_fixation":
+        raise cases.ParameterError("[track.support] type = 'double_layer' is invalid with [track] rails = 2: a sleeper "
+                                   "carries both rails there, and the rails are built as independent (direct "
+                                   "fixation only for now)")
     if cases.track_kind(case) != "periodic":
         raise cases.ParameterError("[track] kind is invalid with [track] rails = 2: must be 'periodic'")
     a = half_distance(case)
@@ -284,6 +288,8 @@ def result_columns(raw: dict) -> dict:
         side = src[5:] if src.startswith("rail_") else None
         if side and var.startswith("F["):
             out[f"F_contact_{side}_{var[2:-1]}_N"] = v
+        elif side and var.startswith("F_end["):
+            out[f"F_end_{side}_{var[6:-1]}_N"] = v
         elif side and var.startswith("u["):
             out[f"u_rail_{side}_{var[2:-1]}_m"] = v
         elif side and var.startswith("contact_lost["):
@@ -344,6 +350,7 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
     for side in RAILS:
         r = f"rail_{side}"
         rec += ([(r, f"u[{i}]") for i in range(1, n + 1)] + [(r, f"F[{i}]") for i in range(1, n + 1)]
+                + [(r, f"F_end[{i}]") for i in range(1, n + 1)]
                 + [(r, "obs.u"), (r, "obs.v"), (r, "obs.a")] + [(r, f"contact_lost[{i}]") for i in range(1, n + 1)])
     vehicle = slaves["vehicle"]
     rec += [("vehicle", name) for name in vehicle.vrs if name.startswith("car[")
@@ -385,6 +392,52 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
     return TwoRailResult(out_dir, cols, summary, report)
 
 
+def monolithic(case: dict, duration: float) -> dict:
+    """The monolithic reference of a two-rail case (curvedrail.monolithic: the car and both rails
+    integrated together, the contact solved implicitly, no FMI): the car in contact coordinates
+    (vehicle2s.ContactCoordinates), both rails' tables merged (no kernel between them), each
+    rail's roughness as its FMU draws it. As the co-simulation, the rails' static deflection
+    under the static loads is the reference position (the contact sees the rail's motion from
+    there). Returns t (s), F (N, end of each step, [left wheels, right wheels]), F_static."""
+    from curvedrail import train_model as tm
+    from curvedrail.contact_track import CONTACT_PARAMETERS
+    from curvedrail.greens import Convolution
+    from curvedrail.monolithic import MonolithicSolver, merge_tables
+    from curvedrail.track_model import TrackUnderTrain
+    from curvedrail.vehicle import VehicleModel
+    from curvedrail.vehicle2s import ContactCoordinates, model_from_parameters
+
+    check_two_rails(case)
+    pv, n_cars = vehicle_parameters(case)
+    rails = rail_parameters(case, static_loads(pv, n_cars))
+    s0 = VehicleModel(cases.train_from(case)).wheel_positions(cases.front_position(case))
+    n = len(s0)
+    tables = [TrackUnderTrain(rails[side], n, cache_dirs=[None]).table for side in RAILS]
+    table = merge_tables(tables, np.r_[s0, s0], float(pv["speed"]))
+    car = ContactCoordinates(model_from_parameters(pv, n_cars))
+    profiles, scale = [], rail_scales(case)
+    for side in RAILS:
+        p = rails[side]
+        c = tm.validate({**{spec.name: p[spec.name] for spec in CONTACT_PARAMETERS},
+                         "s_front": p["wheel.s0[1]"], "speed": p["speed"]})
+        profiles.append(tm.roughness_from_parameters(c))
+
+    def rough(pos):             # centreline positions of [left, right] wheels -> each rail's roughness
+        out = np.zeros(2 * n)
+        for k, (side, prof) in enumerate(zip(RAILS, profiles)):
+            if prof is not None:
+                out[k * n:(k + 1) * n] = prof(np.asarray(pos[k * n:(k + 1) * n]) * scale[side])
+        return out
+
+    F_static = car.static_wheel_loads()
+    u0 = Convolution(table, initial_forces=F_static).u.copy()
+    r0 = rough(np.r_[s0, s0])
+    sol = MonolithicSolver(car, table, lambda pos: rough(pos) + (u0 - r0))
+    F0 = sol.F.copy()
+    out = sol.run(int(round(duration / table.dt)))
+    return {"t": np.r_[0.0, out["t_s"]], "F": np.vstack([F0, out["F_N"]]), "F_static": F_static}
+
+
 class TwoRailResult:
     """What :func:`run_two_rail_simulation` returns: out_dir, columns, summary (``summary['rails']``
     per rail as railcosim.outcome.summarize's), the master's report."""
@@ -421,7 +474,7 @@ def plot_two_rails(out_dir: Path, cols: dict, summary: dict, bands: dict) -> Pat
 
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 7))
     t = cols["time_s"]
-    for side, colour in zip(RAILS, ("C0", "C3")):
+    for side, colour in zip(RAILS[::-1], ("C3", "C0")):          # the inner rail drawn over the outer
         name = f"{side} ({'inner' if side == 'left' else 'outer'})"
         s = summary["rails"][side]
         ax1.plot(t, cols[f"obs_a_{side}_m_per_s2"], colour, lw=0.6,

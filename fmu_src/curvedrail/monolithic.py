@@ -265,3 +265,28 @@ class MonolithicSolver:
         self.F_prev = np.array(state["F_prev"], float)
         self.v_rail = np.array(state["v_rail"], float)
         self.k = int(state["k"])
+
+
+def merge_tables(tables, wheel_positions, speed: float) -> GreensTable:
+    """One :class:`GreensTable` of the wheels of several structurally independent rails (two rails
+    on direct fixation), for :class:`MonolithicSolver`: the tables' wheels one after the other,
+    their pair classes stacked, no kernel between rails (pair_class −1). The tables must share the
+    lattice (M, dt); ``wheel_positions`` (m) and ``speed`` (m/s) are the merged wheels' (e.g. the
+    track centreline's: they set only where the roughness is read)."""
+    t0 = tables[0]
+    if any(t.M != t0.M or abs(t.dt - t0.dt) > 1e-12 * t0.dt for t in tables):
+        raise ParameterError("tables is invalid: the rails' lattices differ (M, dt)")
+    mem = max(t.memory for t in tables)
+    K = np.concatenate([np.pad(t.K, ((0, 0), (0, 0), (0, mem - t.memory))) for t in tables])
+    n = sum(t.n_wheels for t in tables)
+    pc = np.full((n, n), -1, dtype=t0.pair_class.dtype)
+    i = c = 0
+    for t in tables:
+        w = t.n_wheels
+        pc[i:i + w, i:i + w] = np.where(t.pair_class >= 0, t.pair_class + c, -1)
+        i, c = i + w, c + t.K.shape[0]
+    offsets = np.concatenate([np.asarray(t.source_offset) for t in tables])
+    pos = np.asarray(wheel_positions, float)
+    if pos.shape != (n,):
+        raise ParameterError(f"wheel_positions has {pos.size} values: must have one per wheel of the tables ({n})")
+    return GreensTable(t0.M, t0.dx, t0.dt, float(speed), pos, K, pc, offsets, {"merged": [t.info for t in tables]})

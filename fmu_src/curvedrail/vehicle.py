@@ -316,7 +316,9 @@ def static_equilibrium(K, f, wheel_dofs, G, u_rail_m=0.0, roughness_m=0.0, tol=1
 
 class ContactIntegrator:
     """Time integrator of M q'' + C q' + K q = f - B F(delta), delta = B^T q + e(t),
-    e = -u_rail + r (per wheel), F = Hertz(delta) (Zhai), for diagonal M.
+    e = -u_rail + r (per wheel), F = Hertz(delta) (Zhai). ``mass``: the diagonal of M (kg, kg m²)
+    or the whole symmetric M (a car on two rails in contact coordinates,
+    :func:`curvedrail.vehicle2s.contact_coordinates`; the numpy path only).
 
     Over each substep tau (<= ``h_max``, s) the input e(t) varies linearly between its end
     values; the linear part (with the contact linearised as k0*delta, k0 = dF/ddelta at
@@ -329,8 +331,15 @@ class ContactIntegrator:
     """
 
     def __init__(self, mass, C, K, f, wheel_dofs, G, F_static, h_max: float = 1e-4):
-        self.mass = finite_array("mass", mass, positive_values=True)
-        n = self.mass.size
+        M = np.asarray(mass, float)
+        if M.ndim == 2:                           # a full mass matrix: symmetric positive definite
+            if M.shape[0] != M.shape[1] or not np.all(np.isfinite(M)) or not np.allclose(M, M.T, rtol=1e-12, atol=0):
+                raise ParameterError("mass is invalid: must be a finite symmetric matrix")
+            np.linalg.cholesky(M)                 # LinAlgError if not positive definite
+            self.mass = M
+        else:
+            self.mass = finite_array("mass", mass, positive_values=True)
+        n = self.mass.shape[0]
         self.C = np.asarray(C, float).reshape(n, n)
         self.K = np.asarray(K, float).reshape(n, n)
         self.f = np.asarray(f, float).reshape(n)
@@ -345,20 +354,30 @@ class ContactIntegrator:
         self._wv = n + self.wheel_dofs            # state index of the wheel velocities
         Kt = self.K.copy()
         Kt[self.wheel_dofs, self.wheel_dofs] += self.k0
-        minv = 1.0 / self.mass
         A = np.zeros((2 * n, 2 * n))
         A[:n, n:] = np.eye(n)
-        A[n:, :n] = -minv[:, None] * Kt
-        A[n:, n:] = -minv[:, None] * self.C
         Bin = np.zeros((2 * n, 2 * nw + 1))        # inputs w = [e, g, 1]
-        Bin[n + self.wheel_dofs, np.arange(nw)] = -self.k0 * minv[self.wheel_dofs]
-        Bin[n + self.wheel_dofs, nw + np.arange(nw)] = -minv[self.wheel_dofs]
-        Bin[n:, 2 * nw] = self.f * minv
+        if self.mass.ndim == 2:
+            Minv = np.linalg.inv(self.mass)
+            minv = np.diag(Minv).copy()
+            A[n:, :n] = -Minv @ Kt
+            A[n:, n:] = -Minv @ self.C
+            Bin[n:, :nw] = -Minv[:, self.wheel_dofs] * self.k0[None, :]
+            Bin[n:, nw:2 * nw] = -Minv[:, self.wheel_dofs]
+            Bin[n:, 2 * nw] = Minv @ self.f
+        else:
+            Minv, minv = None, 1.0 / self.mass
+            A[n:, :n] = -minv[:, None] * Kt
+            A[n:, n:] = -minv[:, None] * self.C
+            Bin[n + self.wheel_dofs, np.arange(nw)] = -self.k0 * minv[self.wheel_dofs]
+            Bin[n + self.wheel_dofs, nw + np.arange(nw)] = -minv[self.wheel_dofs]
+            Bin[n:, 2 * nw] = self.f * minv
         self._A, self._Bin = A, Bin
         self._cache = {}
         self._last_tau, self._last_disc = None, None
-        # accelerations of every DOF: qdd = (f - C v - K q - B F)/m
+        # accelerations of every DOF: qdd = M^-1 (f - C v - K q - B F)
         self._minv = minv
+        self._Minv = Minv                           # None for a diagonal mass
         self.x = np.zeros(2 * n)
         self.F = np.zeros(nw)
         self.contact_lost = np.zeros(nw, bool)
@@ -369,7 +388,8 @@ class ContactIntegrator:
         self._work = np.zeros(2 * n + 4 * nw)
         self.refine_factor = 8      # substep refinement where a wheel is out of contact
         self.refine_depth = 2       # levels of refinement (h_max / 64 at contact transitions)
-        self.use_jit = True         # substep_with_rail through the compiled kernel if numba is there
+        self.use_jit = Minv is None  # substep_with_rail through the compiled kernel if numba is there
+        #                             (its block layout assumes a diagonal mass)
 
     # ---- discretisation --------------------------------------------------------------
     def _disc(self, tau: float):
@@ -646,7 +666,7 @@ class ContactIntegrator:
         q, v = self.x[:self.n], self.x[self.n:]
         r = self.f - self.C @ v - self.K @ q
         r[self.wheel_dofs] -= self.F
-        return r * self._minv
+        return r * self._minv if self._Minv is None else self._Minv @ r
 
     def get_state(self) -> dict:
         """Complete integrator state (copies), for FMU get/set state."""

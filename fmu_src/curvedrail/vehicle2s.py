@@ -372,6 +372,42 @@ def static_equilibrium_2s(K, f, B, G, e, tol=1e-14, maxiter=60):
     return q, hertz_force(B.T @ q + e, G)
 
 
+class ContactCoordinates:
+    """The car on two rails with the contact points' displacements as coordinates, for the
+    one-rail machinery that needs a wheel to be a DOF (:class:`curvedrail.vehicle.ContactIntegrator`,
+    :class:`curvedrail.monolithic.MonolithicSolver`): each wheelset's (z_w, phi_w) replaced by
+    (z_left, z_right), z_w = (z_left + z_right)/2, phi_w = (z_right - z_left)/(2 b0), i.e.
+    q = T q' and M' = Tᵀ M T, C' = Tᵀ C T, K' = Tᵀ K T, f' = Tᵀ f (M' is full: the rolls' mass
+    couples through the lateral Jacobian). The contact force on wheel w then acts on DOF
+    ``wheel_dofs[w]`` alone (wheels: the left ones, then the right ones, front to rear)."""
+
+    def __init__(self, model: TwoSidedVehicleModel):
+        from .vehicle import VehicleModel
+        self.two_sided = model
+        n, b0 = model.ndof, model.b0
+        T = np.eye(n)
+        for zw, pw in zip(model.wheel_z_dofs, model.roll_dofs[np.searchsorted(model.roll_dofs, model.wheel_roll_dofs)]):
+            T[zw, zw], T[zw, pw] = 0.5, 0.5               # new coordinates: z_left at zw, z_right at pw
+            T[pw, zw], T[pw, pw] = -0.5 / b0, 0.5 / b0
+        self.T = T
+        self.mass = T.T @ model.M @ T
+        self.mass = 0.5 * (self.mass + self.mass.T)
+        self.C, self.K, self.f_gravity = T.T @ model.C @ T, T.T @ model.K @ T, T.T @ model.f
+        self.wheel_dofs = np.concatenate([model.wheel_z_dofs, model.wheel_roll_dofs])
+        self.G = np.concatenate([model.G, model.G])
+        self.wheel_offsets_m = np.tile(VehicleModel(model.train).wheel_offsets_m, 2)
+        self.ndof = n
+
+    def static_wheel_loads(self) -> np.ndarray:
+        """[F_left, F_right] (N) in static equilibrium on rigid, smooth rails."""
+        _, (FL, FR) = self.two_sided.static_equilibrium()
+        return np.concatenate([FL, FR])
+
+    def q_of(self, q_contact) -> np.ndarray:
+        """The model's displacements (m, rad) from the contact coordinates'."""
+        return self.T @ np.asarray(q_contact, float)
+
+
 def load_transfer_per_side(model: TwoSidedVehicleModel, q=None) -> dict:
     """Quasi-static load transfer towards the OUTER rail, per car and side (N): 'rigid' =
     a_nc sum(m h)/(2 b0), 'roll' = a_n sum(m y)/(2 b0) with y the outward centre-of-gravity
