@@ -19,7 +19,7 @@ import numpy as np
 
 from curvedrail.greens import greens_table
 from curvedrail.monolithic import MonolithicSolver
-from curvedrail.track_model import metro_defaults, track_from_parameters
+from curvedrail.track_model import rail_defaults, track_from_parameters
 from curvedrail.vehicle import TrainParams, VehicleModel, metro_car
 
 OCTAVES = 1000.0 * 2.0 ** np.arange(-6, 2)      # 15.6 Hz .. 2 kHz
@@ -34,7 +34,7 @@ def octave_rms(x, dt):
 
 
 def run(n_xi, dt, loss, t0, T, window=None):
-    p = metro_defaults(1)
+    p = rail_defaults(1)
     p["rail.loss_factor"] = loss
     track = track_from_parameters(p)
     model = VehicleModel(TrainParams(cars=(metro_car("T"),)))

@@ -11,11 +11,11 @@ import sys
 import numpy as np
 
 from curvedrail.greens import ExpTailConvolution, greens_table
-from curvedrail.track_model import metro_defaults, track_from_parameters
+from curvedrail.track_model import rail_defaults, track_from_parameters
 
 
 def harmonics(n_xi, window=None, F=70e3):
-    p = metro_defaults(1)
+    p = rail_defaults(1)
     track = track_from_parameters(p)
     g = greens_table(track, p["speed"], [0.0], p["solver.dt"], p["solver.tol"], p["solver.memory"],
                      n_xi if n_xi > 0 else 10**6, support_window_s=window)

@@ -38,7 +38,7 @@ from pythonfmu.enums import Fmi2Initial
 import curvedrail.periodic
 from curvedrail._validate import ParameterError
 from curvedrail.track_model import (LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults,
-                                   metro_defaults, pack_rows)
+                                   rail_defaults, pack_rows)
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrack.json"
@@ -63,7 +63,7 @@ class CurvedRailTrack(ModelSlave):
         self.n = int(cfg.get("n_wheels", 4))
         self.lateral = bool(cfg.get("lateral", False))
         self.roll = bool(cfg.get("roll_outputs", False)) or self.lateral
-        self.p = metro_defaults(self.n)
+        self.p = rail_defaults(self.n)
         self.p.update(cfg.get("parameters", {}))
         self.p["lateral"] = int(self.lateral)          # the build's, not a parameter: it shapes the variables
         if self.lateral:
@@ -86,12 +86,12 @@ class CurvedRailTrack(ModelSlave):
         self._cache_dirs = [Path(self.resources) / "greens"] if self.resources else []
         C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for spec in RAIL_PARAMETERS + (LATERAL_PARAMETERS if self.lateral else ()):
-            self._register_parameter(spec.name, spec.description, spec.integer)
+            self._rail_parameter(spec.name, spec.description, spec.integer)
         for i in range(1, self.n + 1):
-            self._register_parameter(f"wheel.s0[{i}]", f"Position of wheel {i} at t = 0 (arc length)", False)
+            self._rail_parameter(f"wheel.s0[{i}]", f"Position of wheel {i} at t = 0 (arc length)", False)
         for i in range(1, self.n + 1):
             self.p.setdefault(f"wheel.e[{i}]", 0.0)
-            self._register_parameter(f"wheel.e[{i}]", f"Lateral offset of the contact point of wheel {i} from the shear "
+            self._rail_parameter(f"wheel.e[{i}]", f"Lateral offset of the contact point of wheel {i} from the shear "
                                                       f"centre, positive towards the centre of curvature", False)
         self._phi = [0.0] * self.n
         for i in range(self.n):
@@ -173,7 +173,7 @@ class CurvedRailTrack(ModelSlave):
         if K <= 0:
             return
         n, C, V, I = self.n, Fmi2Causality, Fmi2Variability, Fmi2Initial
-        self._register_parameter("coupling.substeps", f"Communication step in internal steps for the substep interface "
+        self._rail_parameter("coupling.substeps", f"Communication step in internal steps for the substep interface "
                                  f"(F_sub in; u_sub, u_free_sub, C_sub, obs.*_sub out): 0 (off) or {K}", True)
         self._F_sub = [x for x in self._F for _ in range(K)]
         self._u_sub, self._u_free_sub = [0.0] * (n * K), [0.0] * (n * K)
@@ -404,16 +404,8 @@ class CurvedRailTrack(ModelSlave):
         self._C_sub[:] = pack_rows(G).ravel().tolist()
         self._sub_of = None
 
-    def _register_parameter(self, name, description, integer):
-        def getter():
-            return int(self.p[name]) if integer else float(self.p[name])
-
-        def setter(value):
-            self.p[name] = int(value) if integer else float(value)
-
-        cls = Integer if integer else Real
-        self.register_variable(cls(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                   initial=Fmi2Initial.exact, description=description, getter=getter, setter=setter))
+    def _rail_parameter(self, name, description, integer):
+        self.register_parameter(name, self.p, description, "int" if integer else "real")
 
     def _publish(self):
         m = self.model

@@ -23,14 +23,14 @@ input or a step that is not a multiple of the internal step makes fmi2DoStep ret
 import json
 from pathlib import Path
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
 import curvedrail.periodic
 from curvedrail._validate import ParameterError
 from curvedrail.errors import CurvedRailError
 from curvedrail.contact_track import CONTACT_PARAMETERS, ContactTrack, contact_defaults
-from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, metro_defaults
+from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, rail_defaults
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrackContact.json"
@@ -50,7 +50,7 @@ class CurvedRailTrackContact(ModelSlave):
         if self.resources and (Path(self.resources) / CONFIG).exists():
             cfg = json.loads((Path(self.resources) / CONFIG).read_text())
         n = self.n = int(cfg.get("n_wheels", 4))
-        self.p = metro_defaults(n)
+        self.p = rail_defaults(n)
         self.p.update({f"wheel.F_static[{i}]": 70e3 for i in range(1, n + 1)})
         self.c = contact_defaults()
         for key, value in cfg.get("parameters", {}).items():
@@ -63,16 +63,14 @@ class CurvedRailTrackContact(ModelSlave):
         self.model = None
         self._cache_dirs = [Path(self.resources) / "greens"] if self.resources else []
         for spec in RAIL_PARAMETERS:
-            self._parameter(self.p, spec.name, spec.description, Integer if spec.integer else Real)
+            self.register_parameter(spec.name, self.p, spec.description, "int" if spec.integer else "real")
         for i in range(1, n + 1):
-            self._parameter(self.p, f"wheel.s0[{i}]", f"Position of wheel {i} at t = 0 (arc length)", Real)
+            self.register_parameter(f"wheel.s0[{i}]", self.p, f"Position of wheel {i} at t = 0 (arc length)")
         for i in range(1, n + 1):
-            self._parameter(self.p, f"wheel.F_static[{i}]", f"Static load of wheel {i} (N): the rail is preloaded "
-                                                            f"with it and the contact starts there", Real)
+            self.register_parameter(f"wheel.F_static[{i}]", self.p, f"Static load of wheel {i} (N): the rail is "
+                                                                     f"preloaded with it and the contact starts there")
         for spec in CONTACT_PARAMETERS:
-            cls = {"int": Integer, "str": String, "real": Real}[spec.kind]
-            self._parameter(self.c, spec.name, f"{spec.description} ({spec.unit})" if spec.unit else spec.description,
-                            cls)
+            self.register_spec(spec, self.c)
         C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for name, lst, desc in (("z_wheel", self._z, "Displacement of wheel {i} at its contact point, positive down "
                                                      "(any origin: its value at the start is the static position)"),
@@ -95,18 +93,6 @@ class CurvedRailTrackContact(ModelSlave):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=f"Rail vertical {what} at the observation point obs.s, positive down",
                                         getter=self._get(self._obs, k)))
-
-    def _parameter(self, store, name, description, cls):
-        conv = {Integer: int, Real: float, String: str}[cls]
-
-        def getter():
-            return conv(store[name])
-
-        def setter(value):
-            store[name] = conv(value)
-
-        self.register_variable(cls(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                   initial=Fmi2Initial.exact, description=description, getter=getter, setter=setter))
 
     def _publish(self):
         m = self.model

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
+from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 
 from curvedrail import _jit
@@ -42,7 +42,7 @@ from curvedrail._validate import ParameterError
 from curvedrail.errors import CurvedRailError
 from curvedrail.track_model import own_compliance_lookup
 from curvedrail.train_model import (CURVING_PARAMETERS, TRAIN_PARAMETERS, TrainModel, curving_defaults, curving_forces,
-                                    metro_defaults)
+                                    train_defaults)
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "MetroTrain.json"
@@ -61,7 +61,7 @@ class MetroTrain(ModelSlave):
             cfg = json.loads((Path(self.resources) / CONFIG).read_text())
         self.n_cars = int(cfg.get("n_cars", 1))
         self.n = 4 * self.n_cars
-        self.p = metro_defaults()
+        self.p = train_defaults()
         self.p.update(cfg.get("parameters", {}))
         self.model = None
         self._t_start, self._own_table = 0.0, None
@@ -76,7 +76,7 @@ class MetroTrain(ModelSlave):
         self._acc = [0.0] * (6 * nc)     # per car: carbody a, pitch, bogie 1 a, pitch, bogie 2 a, pitch
         C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for spec in TRAIN_PARAMETERS:
-            self._register_parameter(spec)
+            self.register_spec(spec, self.p)
         for i in range(n):
             self.register_variable(Real(f"u_rail[{i + 1}]", causality=C.input, variability=V.continuous,
                                         description=f"Rail displacement under wheel {i + 1}, positive down",
@@ -137,14 +137,7 @@ class MetroTrain(ModelSlave):
         self._Fy = [float(x) for x in Y]
         self.STATE = self.STATE + ("_Fy",)
         for spec in CURVING_PARAMETERS:
-            def getter(name=spec.name):
-                return float(self.p_curving[name])
-
-            def setter(value, name=spec.name):
-                self.p_curving[name] = float(value)
-            self.register_variable(Real(spec.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                        initial=Fmi2Initial.exact, description=f"{spec.description} ({spec.unit})",
-                                        getter=getter, setter=setter))
+            self.register_spec(spec, self.p_curving)
         for i in range(self.n):
             self.register_variable(Real(f"Fy[{i + 1}]", causality=Fmi2Causality.output,
                                         variability=Fmi2Variability.continuous, initial=Fmi2Initial.exact,
@@ -250,20 +243,6 @@ class MetroTrain(ModelSlave):
         return own_compliance_lookup(T, phase0), dt
 
     # -- variable plumbing ---------------------------------------------------------------------
-    def _register_parameter(self, spec):
-        conv = {"int": int, "str": str, "real": float}[spec.kind]
-
-        def getter():
-            return conv(self.p[spec.name])
-
-        def setter(value):
-            self.p[spec.name] = conv(value)
-
-        cls = {"int": Integer, "str": String, "real": Real}[spec.kind]
-        desc = f"{spec.description} ({spec.unit})" if spec.unit else spec.description
-        self.register_variable(cls(spec.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                   initial=Fmi2Initial.exact, description=desc, getter=getter, setter=setter))
-
     def _publish(self):
         m = self.model
         self._F[:] = m.F.tolist()

@@ -20,11 +20,11 @@ fmi2Discard at fmi2DoStep (logged).
 import json
 from pathlib import Path
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
 from curvedrail._validate import ParameterError
-from curvedrail.train_model import TRAIN_PARAMETERS, ForceDrivenTrain, metro_defaults
+from curvedrail.train_model import TRAIN_PARAMETERS, ForceDrivenTrain, train_defaults
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "MetroTrainContact.json"
@@ -44,7 +44,7 @@ class MetroTrainContact(ModelSlave):
             cfg = json.loads((Path(self.resources) / CONFIG).read_text())
         nc = self.n_cars = int(cfg.get("n_cars", 1))
         n = self.n = 4 * nc
-        self.p = metro_defaults()
+        self.p = train_defaults()
         self.p.update(cfg.get("parameters", {}))
         self.model = None
         try:
@@ -56,8 +56,7 @@ class MetroTrainContact(ModelSlave):
         self._acc = [0.0] * (6 * nc)
         C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for spec in TRAIN_PARAMETERS:
-            cls = {"int": Integer, "str": String, "real": Real}[spec.kind]
-            self._parameter(spec, cls)
+            self.register_spec(spec, self.p)
         for i in range(n):
             self.register_variable(Real(f"F[{i + 1}]", causality=C.input, variability=V.continuous,
                                         description=f"Contact force at wheel {i + 1}, positive pressing the rail down "
@@ -78,20 +77,6 @@ class MetroTrainContact(ModelSlave):
         for name, desc, lst, i in outs:
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=desc, getter=self._get(lst, i)))
-
-    def _parameter(self, spec, cls):
-        conv = {Integer: int, Real: float, String: str}[cls]
-        p = self.p
-
-        def getter():
-            return conv(p[spec.name])
-
-        def setter(value):
-            p[spec.name] = conv(value)
-
-        desc = f"{spec.description} ({spec.unit})" if spec.unit else spec.description
-        self.register_variable(cls(spec.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                   initial=Fmi2Initial.exact, description=desc, getter=getter, setter=setter))
 
     def _publish(self):
         m = self.model

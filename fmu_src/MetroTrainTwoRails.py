@@ -23,11 +23,11 @@ fmi2Discard at fmi2DoStep (logged).
 import json
 from pathlib import Path
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
+from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
 from curvedrail._validate import ParameterError
-from curvedrail.train_model import TRAIN_PARAMETERS, metro_defaults
+from curvedrail.train_model import TRAIN_PARAMETERS, train_defaults
 from curvedrail.vehicle2s import NDOF_CAR_2S, TWO_SIDED_PARAMETERS, ForceDrivenTrain2s, two_sided_defaults
 from curvedrail_fmi import ModelSlave
 
@@ -49,7 +49,7 @@ class MetroTrainTwoRails(ModelSlave):
             cfg = json.loads((Path(self.resources) / CONFIG).read_text())
         nc = self.n_cars = int(cfg.get("n_cars", 1))
         n = self.n = 4 * nc
-        self.p = {**metro_defaults(), **two_sided_defaults()}
+        self.p = {**train_defaults(), **two_sided_defaults()}
         self.p.update(cfg.get("parameters", {}))
         self.model = None
         try:
@@ -64,7 +64,7 @@ class MetroTrainTwoRails(ModelSlave):
         self._roll_acc = [0.0] * nc
         C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for spec in TRAIN_PARAMETERS + TWO_SIDED_PARAMETERS:
-            self._parameter(spec, {"int": Integer, "str": String, "real": Real}[spec.kind])
+            self.register_spec(spec, self.p)
         for side in SIDES:
             lst = getattr(self, f"_F_{side}")
             for i in range(n):
@@ -96,20 +96,6 @@ class MetroTrainTwoRails(ModelSlave):
         for name, desc, lst, i in outs:
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=desc, getter=self._get(lst, i)))
-
-    def _parameter(self, spec, cls):
-        conv = {Integer: int, Real: float, String: str}[cls]
-        p = self.p
-
-        def getter():
-            return conv(p[spec.name])
-
-        def setter(value):
-            p[spec.name] = conv(value)
-
-        desc = f"{spec.description} ({spec.unit})" if spec.unit else spec.description
-        self.register_variable(cls(spec.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                   initial=Fmi2Initial.exact, description=desc, getter=getter, setter=setter))
 
     def _publish(self):
         m, mod = self.model, self.model.model

@@ -15,7 +15,8 @@ import os
 import pickle
 import sys
 
-from pythonfmu import Fmi2Slave, Real
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial
 from pythonfmu.enums import Fmi2Status
 
 
@@ -287,6 +288,28 @@ class ModelSlave(Fmi2Slave):
             plans.clear()
         plans[key] = plan
         return plan
+
+    _KINDS = {"real": (Real, float), "int": (Integer, int), "str": (String, str)}
+
+    def register_parameter(self, name: str, store: dict, description: str, kind: str = "real", unit: str = ""):
+        """A parameter (fixed, initial exact) whose value lives in ``store[name]``; ``kind``
+        'real', 'int' or 'str'; the unit, if given, is appended to the description."""
+        cls, conv = self._KINDS[kind]
+
+        def getter():
+            return conv(store[name])
+
+        def setter(value):
+            store[name] = conv(value)
+
+        desc = f"{description} ({unit})" if unit else description
+        self.register_variable(cls(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                                   initial=Fmi2Initial.exact, description=desc, getter=getter, setter=setter))
+
+    def register_spec(self, spec, store: dict):
+        """The parameter of a ParamSpec (curvedrail.train_model.ParamSpec: name, unit, description,
+        kind), its value in ``store``."""
+        self.register_parameter(spec.name, store, spec.description, spec.kind, spec.unit)
 
     @staticmethod
     def _get(lst, i):

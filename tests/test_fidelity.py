@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 
 from curvedrail.moving import moving_load_response
-from curvedrail.track_model import TrackUnderTrain, metro_defaults
+from curvedrail.track_model import TrackUnderTrain, rail_defaults
 
 V = 50.0 / 3.6
 X_OBS = 0.3125                     # mid-span, as the metro case
@@ -65,7 +65,7 @@ def _run(offsets, tol=1e-3, patch=0.0):
     obs (u, v, a), reference u and a."""
     offsets = np.asarray(offsets, dtype=float)
     s_front = X_OBS - 12.0
-    p = metro_defaults(len(offsets), s_front - offsets)
+    p = rail_defaults(len(offsets), s_front - offsets)
     p["obs.s"], p["solver.tol"], p["obs.contact_patch"] = X_OBS, tol, patch
     tr = TrackUnderTrain(p, len(offsets))
     F = np.full(len(offsets), F_STATIC)
@@ -156,7 +156,7 @@ def test_free_rail_shear_waves_are_the_periodic_track_s_asymptote():
     from curvedrail.periodic import PeriodicTrack
     from curvedrail.track_model import track_from_parameters
 
-    track = track_from_parameters(metro_defaults(1))
+    track = track_from_parameters(rail_defaults(1))
     scatter = []
     for fc in [2000, 2500, 3150, 4000, 5000, 6300, 8000, 10000]:
         f = np.linspace(fc * 2 ** (-1 / 6), fc * 2 ** (1 / 6), 300)
@@ -186,7 +186,7 @@ def test_displacement_under_a_moving_wheel_within_0p2_percent_of_static():
     from curvedrail.greens import ExpTailConvolution, greens_table
     from curvedrail.track_model import track_from_parameters
 
-    track = track_from_parameters(metro_defaults(1))
+    track = track_from_parameters(rail_defaults(1))
     tab = greens_table(track, V, [0.0], 1e-4, 1e-4, 0.3, 16)
     conv = ExpTailConvolution(tab, [F_STATIC])
     u = np.array([conv.step(np.array([F_STATIC]))[0] for _ in range(2 * tab.M)])

@@ -33,7 +33,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from curvedrail.moving import moving_load_response  # noqa: E402
 from curvedrail.periodic import PeriodicTrack  # noqa: E402
-from curvedrail.track_model import unpack_rows, TrackUnderTrain, metro_defaults, track_from_parameters  # noqa: E402
+from curvedrail.track_model import unpack_rows, TrackUnderTrain, rail_defaults, track_from_parameters  # noqa: E402
 
 N_WHEELS = 3
 S0 = [0.3, -2.2, -4.7]          # off the support lattice (phi != 0), 2.5 m apart
@@ -60,7 +60,7 @@ def cache_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def params():
-    p = metro_defaults(N_WHEELS, S0)
+    p = rail_defaults(N_WHEELS, S0)
     p["solver.dt"] = DT
     return p
 

@@ -20,7 +20,7 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from curvedrail.moving import moving_load_response  # noqa: E402
-from curvedrail.track_model import (TrackUnderTrain, lateral_defaults, metro_defaults,  # noqa: E402
+from curvedrail.track_model import (TrackUnderTrain, lateral_defaults, rail_defaults,  # noqa: E402
                                     track3d_from_parameters)
 
 N = 2
@@ -36,7 +36,7 @@ K_SUB = 4                   # the FMU's substep interface (built in; off unless 
 def params(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv("CURVEDRAIL_CACHE", str(tmp_path_factory.mktemp("greens_lateral")))
-    p = metro_defaults(N, S0)
+    p = rail_defaults(N, S0)
     p.update(lateral_defaults())
     p["solver.dt"] = DT
     yield p

@@ -23,7 +23,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 import curvedrail  # noqa: E402
 from curvedrail import ParameterError  # noqa: E402
 from curvedrail import roughness as rg  # noqa: E402
-from curvedrail.train_model import TrainModel, metro_defaults, validate  # noqa: E402
+from curvedrail.train_model import TrainModel, train_defaults, validate  # noqa: E402
 from curvedrail.vehicle import TrainParams, VehicleIntegrator, VehicleModel, metro_car  # noqa: E402
 
 N_CARS, N = 1, 4
@@ -106,7 +106,7 @@ def test_validate_fmu_reports_no_problems(fmu, md):
     assert names["car[1].a_carbody"].causality == "output" and names["car[1].bogie[2].a"].causality == "output"
     # start values = the JSON defaults (attributes at build time)
     assert float(names["roughness.length"].start) == 50.0
-    assert float(names["susp.k_primary"].start) == metro_defaults()["susp.k_primary"]
+    assert float(names["susp.k_primary"].start) == train_defaults()["susp.k_primary"]
 
 
 def _core_reference(h, n_steps):

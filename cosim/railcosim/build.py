@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import curvedrail
+from curvedrail.params import RAIL_DISTANCE_M
 
 from . import cases
 
@@ -356,11 +357,14 @@ def rail_contact_parameters_from_case(case: dict, wheel_positions, static_loads)
     return p
 
 
-def contact_rail_units(n_wheels: int) -> dict[str, str]:
+def contact_rail_units(n_wheels: int, lateral: bool = False) -> dict[str, str]:
     from curvedrail.contact_track import CONTACT_PARAMETERS
-    from curvedrail.track_model import RAIL_PARAMETERS
+    from curvedrail.track_model import LATERAL_PARAMETERS, RAIL_PARAMETERS
 
-    units = {p.name: p.unit for p in RAIL_PARAMETERS if not p.integer}
+    units = {p.name: p.unit for p in RAIL_PARAMETERS + (LATERAL_PARAMETERS if lateral else ()) if not p.integer}
+    if lateral:
+        units.update({"obs.uy": "m", "obs.vy": "m/s", "obs.ay": "m/s2"})
+        units.update({f"{x}[{i}]": u for i in range(1, n_wheels + 1) for x, u in (("Fy", "N"), ("uy", "m"), ("phi", "rad"))})
     units.update({p.name: p.unit for p in CONTACT_PARAMETERS if p.kind == "real"})
     for i in range(1, n_wheels + 1):
         units.update({f"z_wheel[{i}]": "m", f"v_wheel[{i}]": "m/s", f"F[{i}]": "N", f"F_end[{i}]": "N",
@@ -417,10 +421,10 @@ def build_contact_fmus(case: dict, out_dir: Path, ship_greens: bool = True) -> d
 
 def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
     """Flat rail-FMU parameters from a case's track, train speed, observation point and solver."""
-    from curvedrail.track_model import metro_defaults
+    from curvedrail.track_model import rail_defaults
     track = cases.track_from(case)
     r, sup = track.rail, track.support
-    p = metro_defaults(len(wheel_positions), wheel_positions)
+    p = rail_defaults(len(wheel_positions), wheel_positions)
     p.update({"track.spacing": track.spacing, "track.curvature": track.curvature,
               "rail.E": r.E, "rail.nu": r.nu, "rail.rho": r.rho, "rail.A": r.A, "rail.I": r.I,
               "rail.I_lat": r.I_lat, "rail.J": r.J, "rail.I_w": r.I_w, "rail.shear_coef": r.shear_coef,
@@ -464,11 +468,11 @@ def rail_parameters_from_case(case: dict, wheel_positions) -> dict:
 # ----------------------------------------------------------------------------------------------
 def vehicle_parameters_from_case(case: dict) -> tuple[dict, int]:
     """Flat vehicle-FMU parameters and the number of cars from a case's [train] and [roughness]."""
-    from curvedrail.train_model import metro_defaults
+    from curvedrail.train_model import train_defaults
     from curvedrail.vehicle import metro_car
     tr, rough = case.get("train", {}), case.get("roughness", {})
     kinds = str(tr.get("cars", "TMTMMT"))
-    p = metro_defaults()
+    p = train_defaults()
     car = metro_car("T", float(tr.get("axle_load_N", 140e3)))
     p.update({"car.mass_payload": car.payload_mass_kg, "car.inertia_payload": car.payload_pitch_inertia_kgm2})
     p["speed"] = float(tr.get("speed_m_per_s", p["speed"]))
@@ -550,7 +554,7 @@ def curving_parameters(case: dict) -> dict:
     t = case.get("track", {})
     R = cases.track_from(case).radius
     return {"track.curvature": 0.0 if math.isinf(R) else 1.0 / R, "track.cant": float(t.get("cant_m", 0.0)),
-            "track.rail_distance": float(t.get("rail_distance_m", 1.5))}
+            "track.rail_distance": float(t.get("rail_distance_m", RAIL_DISTANCE_M))}
 
 
 def curving_forces(case: dict, static_loads):

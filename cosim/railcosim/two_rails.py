@@ -57,9 +57,6 @@ def check_two_rails(case: dict) -> None:
     if build.form_of(case) != "contact":
         raise cases.ParameterError("[track] rails = 2 is invalid with coupling.form = 'force': both rails run in "
                                    "the contact-in-track form (set [coupling] form = \"contact\")")
-    if build.lateral_of(case):
-        raise cases.ParameterError("[fmu] lateral = true is invalid with [track] rails = 2: both rails are vertical "
-                                   "(out of plane) for now")
     if case.get("track", {}).get("support", {}).get("type", "direct_fixation") != "direct_fixation":
         raise cases.ParameterError("[track.support] type = 'double_layer' is invalid with [track] rails = 2: a sleeper "
                                    "carries both rails there, and the rails are built as independent (direct "
@@ -79,7 +76,8 @@ def check_two_rails(case: dict) -> None:
 
 def half_distance(case: dict) -> float:
     """a = ``[track] rail_distance_m`` / 2 (m; default 0.75): the contact points' offset."""
-    return 0.5 * float(case.get("track", {}).get("rail_distance_m", 1.5))
+    from curvedrail.params import RAIL_DISTANCE_M
+    return 0.5 * float(case.get("track", {}).get("rail_distance_m", RAIL_DISTANCE_M))
 
 
 def centre_radius(case: dict) -> float:
@@ -144,11 +142,23 @@ def rail_parameters(case: dict, loads: dict[str, np.ndarray]) -> dict[str, dict]
     return out
 
 
+def curving_forces(pv: dict, n_cars: int) -> dict[str, np.ndarray]:
+    """The quasi-static lateral force of each wheel on its rail (N, outward at the head): the
+    car's static loads on each rail times a_nc / a_n (vehicle2s.TwoSidedVehicleModel.curving_forces)."""
+    from curvedrail.vehicle2s import ForceDrivenTrain2s
+    t = ForceDrivenTrain2s(pv, n_cars)
+    Y = t.model.curving_forces(t.F_static_left, t.F_static_right)
+    return {"left": Y[0], "right": Y[1]}
+
+
 def build_two_rail_fmus(case: dict, out_dir: Path, ship_greens: bool = True) -> dict:
     """DIR/CurvedRailTrackContact.fmu (the left rail's parameters as defaults; both rails' tables
     shipped) and DIR/MetroTrainTwoRails.fmu; returns {'rail': path, 'vehicle': path,
-    'rail_parameters': {side: the parameters that differ from the FMU's defaults}}."""
+    'rail_parameters': {side: the parameters that differ from the FMU's defaults}}. With ``[fmu]
+    lateral = true`` both in both planes: the rails take the lateral forces Fy[i] (the vehicle's
+    Fy_left[i], Fy_right[i]: the quasi-static curving forces) and give uy[i], phi[i], obs.uy/vy/ay."""
     check_two_rails(case)
+    lateral = build.lateral_of(case)
     pv, n_cars = vehicle_parameters(case)
     rails = rail_parameters(case, static_loads(pv, n_cars))
     left = rails["left"]
@@ -157,14 +167,17 @@ def build_two_rail_fmus(case: dict, out_dir: Path, ship_greens: bool = True) -> 
     experiment = {"startTime": 0.0, "stopTime": 1.0, "stepSize": dt}
     extra = {}
     build._roughness_file_resource(left, extra)
+    rail_config = {"n_wheels": n, "parameters": left}
+    if lateral:
+        rail_config.update(lateral=True, static_lateral_forces=curving_forces(pv, n_cars)["left"].tolist())
     with tempfile.TemporaryDirectory(prefix="greens_") as tmp:
         if ship_greens:
             for p in rails.values():
-                extra["greens"] = build._greens_for(p, n, Path(tmp))
-        rail = build.build_fmu("CurvedRailTrackContact", {"n_wheels": n, "parameters": left}, out_dir,
-                               build.contact_rail_units(n), True, extra, experiment)
-    vehicle = build.build_fmu("MetroTrainTwoRails", {"n_cars": n_cars, "parameters": pv}, out_dir,
-                              vehicle_units(n_cars), True, None, experiment)
+                extra["greens"] = build._greens_for({**p, "lateral": int(lateral)}, n, Path(tmp))
+        rail = build.build_fmu("CurvedRailTrackContact", rail_config, out_dir, build.contact_rail_units(n, lateral),
+                               True, extra, experiment)
+    vehicle = build.build_fmu("MetroTrainTwoRails", {"n_cars": n_cars, "parameters": pv, "lateral": lateral}, out_dir,
+                              vehicle_units(n_cars, lateral), True, None, experiment)
     diffs = {side: {k: x for k, x in p.items() if left.get(k) != x} for side, p in rails.items()}
     (Path(out_dir) / "two_rails.json").write_text(json.dumps(diffs, indent=1))
     return {"rail": rail, "vehicle": vehicle, "rail_parameters": diffs}
@@ -186,7 +199,8 @@ def write_ssp(built: dict, path: Path, case: dict) -> Path:
 
     fmus = {"rail": built["rail"], "vehicle": built["vehicle"]}
     n = sum(1 for v in read_model_description(str(fmus["rail"])).modelVariables if v.name.startswith("z_wheel["))
-    con = [(c.src, c.src_var, c.dst, c.dst_var) for c in connections(n, "jacobi")]
+    lateral = any(v.name == "Fy[1]" for v in read_model_description(str(fmus["rail"])).modelVariables)
+    con = [(c.src, c.src_var, c.dst, c.dst_var) for c in connections(n, "jacobi", lateral)]
     comps = {"rail_left": "rail", "rail_right": "rail", "vehicle": "vehicle"}
     T = float(case.get("simulation", {}).get("duration_s") or 0.0) or cases.default_duration(case)
     root = ssp.system_structure(fmus, build.contact_steps(case)[1], T, name="CurvedRailCosimTwoRails",
@@ -212,7 +226,7 @@ def write_ssp(built: dict, path: Path, case: dict) -> Path:
     return path
 
 
-def vehicle_units(n_cars: int) -> dict[str, str]:
+def vehicle_units(n_cars: int, lateral: bool = False) -> dict[str, str]:
     from curvedrail.train_model import TRAIN_PARAMETERS
     from curvedrail.vehicle2s import TWO_SIDED_PARAMETERS
 
@@ -220,6 +234,8 @@ def vehicle_units(n_cars: int) -> dict[str, str]:
     for i in range(1, 4 * n_cars + 1):
         for side in RAILS:
             units.update({f"F_{side}[{i}]": "N", f"z_{side}[{i}]": "m", f"v_{side}[{i}]": "m/s"})
+            if lateral:
+                units[f"Fy_{side}[{i}]"] = "N"
     for k in range(1, n_cars + 1):
         c = f"car[{k}]"
         units.update({f"{c}.a_carbody": "m/s2", f"{c}.a_pitch": "rad/s2", f"{c}.phi_carbody": "rad",
@@ -229,9 +245,10 @@ def vehicle_units(n_cars: int) -> dict[str, str]:
     return units
 
 
-def connections(n: int, algorithm: str) -> list[Connection]:
+def connections(n: int, algorithm: str, lateral: bool = False) -> list[Connection]:
     """Vehicle side s's wheel motion to rail_s's z_wheel, v_wheel; rail_s's force (F_end for
-    Jacobi, the step's mean F for Gauss-Seidel, as railcosim.contact_form) to the vehicle's F_s."""
+    Jacobi, the step's mean F for Gauss-Seidel, as railcosim.contact_form) to the vehicle's F_s;
+    in both planes the vehicle's Fy_s to rail_s's Fy."""
     force = "F_end" if algorithm == "jacobi" else "F"
     con = []
     for side in RAILS:
@@ -240,6 +257,8 @@ def connections(n: int, algorithm: str) -> list[Connection]:
             con += [Connection("vehicle", f"z_{side}[{i}]", rail, f"z_wheel[{i}]"),
                     Connection("vehicle", f"v_{side}[{i}]", rail, f"v_wheel[{i}]"),
                     Connection(rail, f"{force}[{i}]", "vehicle", f"F_{side}[{i}]")]
+            if lateral:
+                con.append(Connection("vehicle", f"Fy_{side}[{i}]", rail, f"Fy[{i}]"))
     return con
 
 
@@ -276,7 +295,8 @@ def master_for(slaves: dict, algorithm: str, h: float, rail_parameters: dict) ->
                                    f"one of {list(ALGORITHMS)}")
     n = sum(1 for name in slaves["rail_left"].vrs if name.startswith("z_wheel["))
     params = {f"rail_{side}": p for side, p in rail_parameters.items() if p}
-    return Master(slaves, connections(n, algorithm), order=["rail_left", "rail_right", "vehicle"],
+    lateral = "Fy[1]" in slaves["rail_left"].vrs
+    return Master(slaves, connections(n, algorithm, lateral), order=["rail_left", "rail_right", "vehicle"],
                   init_order=["vehicle", "rail_left", "rail_right"], algorithm=algorithm, step=h, parameters=params)
 
 
@@ -294,9 +314,14 @@ def result_columns(raw: dict) -> dict:
             out[f"u_rail_{side}_{var[2:-1]}_m"] = v
         elif side and var.startswith("contact_lost["):
             out[f"contact_lost_{side}_{var[13:-1]}"] = v
-        elif side and var in ("obs.u", "obs.v", "obs.a"):
-            out[{"obs.u": f"obs_u_{side}_m", "obs.v": f"obs_v_{side}_m_per_s",
-                 "obs.a": f"obs_a_{side}_m_per_s2"}[var]] = v
+        elif side and var.startswith("uy["):
+            out[f"uy_rail_{side}_{var[3:-1]}_m"] = v
+        elif side and var.startswith("phi["):
+            out[f"phi_rail_{side}_{var[4:-1]}_rad"] = v
+        elif side and var in ("obs.u", "obs.v", "obs.a", "obs.uy", "obs.vy", "obs.ay"):
+            out[{"obs.u": f"obs_u_{side}_m", "obs.v": f"obs_v_{side}_m_per_s", "obs.a": f"obs_a_{side}_m_per_s2",
+                 "obs.uy": f"obs_uy_{side}_m", "obs.vy": f"obs_vy_{side}_m_per_s",
+                 "obs.ay": f"obs_ay_{side}_m_per_s2"}[var]] = v
         else:
             out[f"{src}_{var}".replace("[", "_").replace("]", "").replace(".", "_")] = v
     return out
@@ -352,6 +377,9 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
         rec += ([(r, f"u[{i}]") for i in range(1, n + 1)] + [(r, f"F[{i}]") for i in range(1, n + 1)]
                 + [(r, f"F_end[{i}]") for i in range(1, n + 1)]
                 + [(r, "obs.u"), (r, "obs.v"), (r, "obs.a")] + [(r, f"contact_lost[{i}]") for i in range(1, n + 1)])
+        if "Fy[1]" in slaves[r].vrs:                   # both planes
+            rec += ([(r, f"uy[{i}]") for i in range(1, n + 1)] + [(r, f"phi[{i}]") for i in range(1, n + 1)]
+                    + [(r, "obs.uy"), (r, "obs.vy"), (r, "obs.ay")])
     vehicle = slaves["vehicle"]
     rec += [("vehicle", name) for name in vehicle.vrs if name.startswith("car[")
             and vehicle.variables[name].causality == "output"]
@@ -365,6 +393,7 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
     for side in RAILS:
         s = summarize(one_rail_view(cols, side), case, h * every)
         bands[side] = s.pop("_bands")
+        s.pop("_bands_lateral", None)
         summary["rails"][side] = s
     if note:
         summary["algorithm_note"] = note
@@ -462,6 +491,10 @@ class TwoRailResult:
                 f"{r['a_peak_m_per_s2']:.3g} m/s², rms {r['a_rms_m_per_s2']:.3g} m/s² ({r['a_level_dB']:.1f} dB); "
                 f"contact force {r['F_min_N'] / 1e3:.2f}..{r['F_peak_N'] / 1e3:.2f} kN, contact lost at "
                 f"{r['contact_lost_samples']} samples")
+            if "ay_rms_m_per_s2" in r:
+                lines.append(f"  lateral: head under the wheels {r['uy_max_m'] * 1e3:.3f} mm outward at most, at the "
+                             f"observation point {r['obs_uy_max_m'] * 1e3:.3f} mm, acceleration rms "
+                             f"{r['ay_rms_m_per_s2']:.3g} m/s² ({r['ay_level_dB']:.1f} dB)")
         return "\n".join(lines)
 
 

@@ -6,10 +6,28 @@ valid range, e.g. ``spacing_m = -0.6 is invalid: must be > 0 (finite)``.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import ParameterError  # noqa: F401  (raised by the checks; imported from here by callers)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """An FMU parameter: its FMI name, unit, description, the rule its value is checked by
+    (curvedrail.train_model's checks: ("pos",), ("nonneg",), ("finite",), ("choice", lo, hi);
+    () where the model it goes to checks it) and its kind ('real', 'int', 'str')."""
+
+    name: str
+    unit: str
+    description: str
+    check: tuple = ("pos",)
+    kind: str = "real"
+
+    @property
+    def integer(self) -> bool:
+        return self.kind == "int"
 
 
 def _fail(name: str, value, rule: str):

@@ -44,7 +44,7 @@ CONTACT_PARAMETERS = tuple(s for s in train_model.TRAIN_PARAMETERS
 
 def contact_defaults() -> dict:
     """Default values of :data:`CONTACT_PARAMETERS` (the metro car's)."""
-    d = train_model.metro_defaults()
+    d = train_model.train_defaults()
     return {s.name: d[s.name] for s in CONTACT_PARAMETERS}
 
 

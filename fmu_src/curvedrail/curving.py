@@ -25,11 +25,12 @@ import math
 import numpy as np
 
 from . import _validate as v
+from .params import RAIL_DISTANCE_M
 
 G = 9.81
 
 
-def non_compensated_acceleration(speed: float, radius: float, cant: float = 0.0, rail_distance: float = 1.5,
+def non_compensated_acceleration(speed: float, radius: float, cant: float = 0.0, rail_distance: float = RAIL_DISTANCE_M,
                                  gravity: float = G) -> float:
     """a_nc (m/s²) = V²/R − g h_t/s: speed (m/s), radius (m, signed: negative bends the other way;
     inf for straight track), cant h_t (m), rail_distance s (m, between the contact points),
@@ -42,13 +43,13 @@ def non_compensated_acceleration(speed: float, radius: float, cant: float = 0.0,
     return V * V * curv - gravity * h / s
 
 
-def cant_deficiency(speed: float, radius: float, cant: float = 0.0, rail_distance: float = 1.5) -> float:
+def cant_deficiency(speed: float, radius: float, cant: float = 0.0, rail_distance: float = RAIL_DISTANCE_M) -> float:
     """h_d (m) = s V²/(g R) − h_t: the cant that would make a_nc zero, minus the cant there is."""
     return non_compensated_acceleration(speed, radius, cant, rail_distance) * rail_distance / G
 
 
 def quasi_static_lateral_forces(static_loads, speed: float, radius: float, cant: float = 0.0,
-                                rail_distance: float = 1.5, gravity: float = G) -> np.ndarray:
+                                rail_distance: float = RAIL_DISTANCE_M, gravity: float = G) -> np.ndarray:
     """Y_i = Q_i a_nc / g (N, positive towards the outside of the curve) for the static wheel
     loads Q_i (N)."""
     Q = np.asarray(static_loads, dtype=float)

@@ -294,6 +294,13 @@ class Track:
         return replace(self, **changes)
 
 
+#: The paper's train speed on the metro curve (m/s): 50 km/h.
+METRO_SPEED_M_S = 50.0 / 3.6
+#: Distance between the two rails' contact points (m) on standard gauge (1435 mm): the reference
+#: width of cant (h = 11.8 V²/R) and 2 b0 of a wheelset.
+RAIL_DISTANCE_M = 1.5
+
+
 def metro_direct_fixation(radius: float = 400.0) -> Track:
     """The paper's metro track: CHN60, direct fixation 0.625 m, k_r = 4.2 MN/m, c_r = 0.05 MN·s/m."""
     return Track(CHN60, DirectFixation(Kelvin(4.2e6, 0.05e6)), spacing=0.625, radius=radius)

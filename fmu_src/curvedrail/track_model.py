@@ -11,62 +11,58 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import _jit
 from . import _validate as v
+from ._validate import ParamSpec
 from . import greens
-from .params import CHN60, DirectFixation, DoubleLayer, Kelvin, RailSection, Track, Zener
+from .params import (METRO_SPEED_M_S, DirectFixation, DoubleLayer, Kelvin, RailSection, Track, Zener,
+                     ballasted_double_layer, metro_direct_fixation)
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """A parameter of the rail FMU: FMI name, unit, description, integer or real."""
-
-    name: str
-    unit: str
-    description: str
-    integer: bool = False
+def _rail(name: str, unit: str, description: str, integer: bool = False) -> ParamSpec:
+    """A rail FMU parameter (checked by TrackUnderTrain and the track objects it builds)."""
+    return ParamSpec(name, unit, description, (), "int" if integer else "real")
 
 
 RAIL_PARAMETERS = (
-    ParamSpec("speed", "m/s", "Train speed along the rail (constant)"),
-    ParamSpec("track.spacing", "m", "Support (fastener or sleeper) spacing along the arc"),
-    ParamSpec("track.curvature", "1/m", "Curvature 1/R of the horizontal curve (0: straight)"),
-    ParamSpec("rail.E", "Pa", "Young's modulus of the rail"),
-    ParamSpec("rail.nu", "1", "Poisson's ratio of the rail"),
-    ParamSpec("rail.rho", "kg/m3", "Density of the rail"),
-    ParamSpec("rail.A", "m2", "Cross-section area"),
-    ParamSpec("rail.I", "m4", "Second moment of area for vertical bending"),
-    ParamSpec("rail.I_lat", "m4", "Second moment of area for lateral bending"),
-    ParamSpec("rail.J", "m4", "St Venant torsion constant"),
-    ParamSpec("rail.I_w", "m6", "Warping constant (0: no warping)"),
-    ParamSpec("rail.shear_coef", "1", "Vertical shear coefficient"),
-    ParamSpec("rail.e_sc", "m", "Shear centre below the centroid"),
-    ParamSpec("rail.I_p", "m4", "Polar moment of inertia about the shear-centre axis"),
-    ParamSpec("rail.loss_factor", "1", "Rail loss factor at rail.loss_frequency (Kelvin-Voigt, causal); 0: undamped"),
-    ParamSpec("rail.loss_frequency", "Hz", "Frequency at which the rail loss factor is rail.loss_factor"),
-    ParamSpec("support.type", "", "Support: 0 direct fixation (pad on slab), 1 double layer (pad, sleeper, ballast)", True),
-    ParamSpec("pad.model", "", "Pad model: 0 Kelvin (k, c), 1 Zener (k, eta_max, f_peak)", True),
-    ParamSpec("pad.k", "N/m", "Pad (static) stiffness per support"),
-    ParamSpec("pad.c", "N.s/m", "Pad viscous damping per support (Kelvin)"),
-    ParamSpec("pad.eta_max", "1", "Pad peak loss factor (Zener)"),
-    ParamSpec("pad.f_peak", "Hz", "Frequency of the pad's peak loss factor (Zener)"),
-    ParamSpec("pad.width", "m", "Rail-foot width on the pad (roll stiffness k w^2/12)"),
-    ParamSpec("sleeper.mass", "kg", "Sleeper mass per rail seat (double layer)"),
-    ParamSpec("ballast.k", "N/m", "Ballast/subgrade stiffness per rail seat (double layer)"),
-    ParamSpec("ballast.c", "N.s/m", "Ballast/subgrade damping per rail seat (double layer)"),
-    ParamSpec("obs.s", "m", "Arc-length position of the observation point (accelerometer)"),
-    ParamSpec("obs.contact_patch", "m", "Contact patch length along the rail over which the observation point sees "
+    _rail("speed", "m/s", "Train speed along the rail (constant)"),
+    _rail("track.spacing", "m", "Support (fastener or sleeper) spacing along the arc"),
+    _rail("track.curvature", "1/m", "Curvature 1/R of the horizontal curve (0: straight)"),
+    _rail("rail.E", "Pa", "Young's modulus of the rail"),
+    _rail("rail.nu", "1", "Poisson's ratio of the rail"),
+    _rail("rail.rho", "kg/m3", "Density of the rail"),
+    _rail("rail.A", "m2", "Cross-section area"),
+    _rail("rail.I", "m4", "Second moment of area for vertical bending"),
+    _rail("rail.I_lat", "m4", "Second moment of area for lateral bending"),
+    _rail("rail.J", "m4", "St Venant torsion constant"),
+    _rail("rail.I_w", "m6", "Warping constant (0: no warping)"),
+    _rail("rail.shear_coef", "1", "Vertical shear coefficient"),
+    _rail("rail.e_sc", "m", "Shear centre below the centroid"),
+    _rail("rail.I_p", "m4", "Polar moment of inertia about the shear-centre axis"),
+    _rail("rail.loss_factor", "1", "Rail loss factor at rail.loss_frequency (Kelvin-Voigt, causal); 0: undamped"),
+    _rail("rail.loss_frequency", "Hz", "Frequency at which the rail loss factor is rail.loss_factor"),
+    _rail("support.type", "", "Support: 0 direct fixation (pad on slab), 1 double layer (pad, sleeper, ballast)", True),
+    _rail("pad.model", "", "Pad model: 0 Kelvin (k, c), 1 Zener (k, eta_max, f_peak)", True),
+    _rail("pad.k", "N/m", "Pad (static) stiffness per support"),
+    _rail("pad.c", "N.s/m", "Pad viscous damping per support (Kelvin)"),
+    _rail("pad.eta_max", "1", "Pad peak loss factor (Zener)"),
+    _rail("pad.f_peak", "Hz", "Frequency of the pad's peak loss factor (Zener)"),
+    _rail("pad.width", "m", "Rail-foot width on the pad (roll stiffness k w^2/12)"),
+    _rail("sleeper.mass", "kg", "Sleeper mass per rail seat (double layer)"),
+    _rail("ballast.k", "N/m", "Ballast/subgrade stiffness per rail seat (double layer)"),
+    _rail("ballast.c", "N.s/m", "Ballast/subgrade damping per rail seat (double layer)"),
+    _rail("obs.s", "m", "Arc-length position of the observation point (accelerometer)"),
+    _rail("obs.contact_patch", "m", "Contact patch length along the rail over which the observation point sees "
               "each wheel's load spread (0: a point load; at most d/16)"),
-    ParamSpec("solver.dt", "s", "Target internal time step; the step used is d/(M V) with M integer"),
-    ParamSpec("solver.tol", "1", "Truncation and pruning tolerance of the Green's functions"),
-    ParamSpec("solver.memory", "s", "Longest memory of the Green's functions"),
-    ParamSpec("solver.n_xi", "", "Load positions per bay at which the Green's functions are tabulated", True),
-    ParamSpec("solver.f_max", "Hz", "Upper limit of the frequency integral of the Green's functions (0: twice the Nyquist "
+    _rail("solver.dt", "s", "Target internal time step; the step used is d/(M V) with M integer"),
+    _rail("solver.tol", "1", "Truncation and pruning tolerance of the Green's functions"),
+    _rail("solver.memory", "s", "Longest memory of the Green's functions"),
+    _rail("solver.n_xi", "", "Load positions per bay at which the Green's functions are tabulated", True),
+    _rail("solver.f_max", "Hz", "Upper limit of the frequency integral of the Green's functions (0: twice the Nyquist "
               "frequency of the step, at most 10 kHz, at least the Nyquist frequency)"),
 )
 
@@ -74,15 +70,15 @@ RAIL_PARAMETERS = (
 #: The rail in both planes (built with ``lateral`` = 1; docs/physics-lateral.md): section heights
 #: and the fasteners' lateral and longitudinal elements.
 LATERAL_PARAMETERS = (
-    ParamSpec("rail.lateral_shear_coef", "1", "Lateral shear coefficient (k_y G A: the lateral shear stiffness)"),
-    ParamSpec("rail.head_height", "m", "Top of the rail head above the shear centre, where the lateral forces act"),
-    ParamSpec("rail.foot_height", "m", "Rail base from the shear centre (negative: below), where the fastener holds it"),
-    ParamSpec("support.lateral_k", "N/m", "Fastener's lateral stiffness at the rail base, per support"),
-    ParamSpec("support.lateral_c", "N.s/m", "Fastener's lateral damping at the rail base, per support"),
-    ParamSpec("support.longitudinal_k", "N/m", "Fastener's longitudinal stiffness at the rail base, per support"),
-    ParamSpec("support.longitudinal_c", "N.s/m", "Fastener's longitudinal damping at the rail base, per support"),
-    ParamSpec("ballast.lateral_k", "N/m", "Sleeper's lateral ballast stiffness per rail seat (double layer)"),
-    ParamSpec("ballast.lateral_c", "N.s/m", "Sleeper's lateral ballast damping per rail seat (double layer)"),
+    _rail("rail.lateral_shear_coef", "1", "Lateral shear coefficient (k_y G A: the lateral shear stiffness)"),
+    _rail("rail.head_height", "m", "Top of the rail head above the shear centre, where the lateral forces act"),
+    _rail("rail.foot_height", "m", "Rail base from the shear centre (negative: below), where the fastener holds it"),
+    _rail("support.lateral_k", "N/m", "Fastener's lateral stiffness at the rail base, per support"),
+    _rail("support.lateral_c", "N.s/m", "Fastener's lateral damping at the rail base, per support"),
+    _rail("support.longitudinal_k", "N/m", "Fastener's longitudinal stiffness at the rail base, per support"),
+    _rail("support.longitudinal_c", "N.s/m", "Fastener's longitudinal damping at the rail base, per support"),
+    _rail("ballast.lateral_k", "N/m", "Sleeper's lateral ballast stiffness per rail seat (double layer)"),
+    _rail("ballast.lateral_c", "N.s/m", "Sleeper's lateral ballast damping per rail seat (double layer)"),
 )
 
 
@@ -113,16 +109,21 @@ def track3d_from_parameters(p: dict):
                                                      "support.longitudinal"), ballast))
 
 
-def metro_defaults(n_wheels: int, wheel_positions=None) -> dict:
-    """Default parameter values: the paper's metro track (R = 400 m, 50 km/h) under n wheels."""
-    r = CHN60
+def rail_defaults(n_wheels: int, wheel_positions=None) -> dict:
+    """The rail FMU's default parameter values: the paper's metro track (params.metro_direct_fixation,
+    R = 400 m) at its speed (params.METRO_SPEED_M_S) under n wheels, the rail damped (loss factor
+    0.02 at 1 kHz: docs/physics.md, rail damping); the double layer's values are those of
+    params.ballasted_double_layer."""
+    t, dl = metro_direct_fixation(), ballasted_double_layer().support
+    r, pad = t.rail, t.support.pad
     p = {
-        "speed": 50.0 / 3.6, "track.spacing": 0.625, "track.curvature": 1.0 / 400.0,
+        "speed": METRO_SPEED_M_S, "track.spacing": t.spacing, "track.curvature": t.curvature,
         "rail.E": r.E, "rail.nu": r.nu, "rail.rho": r.rho, "rail.A": r.A, "rail.I": r.I, "rail.I_lat": r.I_lat,
         "rail.J": r.J, "rail.I_w": r.I_w, "rail.shear_coef": r.shear_coef, "rail.e_sc": r.e_sc, "rail.I_p": r.I_p,
         "rail.loss_factor": 0.02, "rail.loss_frequency": 1000.0,
-        "support.type": 0, "pad.model": 0, "pad.k": 4.2e6, "pad.c": 0.05e6, "pad.eta_max": 0.3, "pad.f_peak": 100.0,
-        "pad.width": 0.15, "sleeper.mass": 150.0, "ballast.k": 60e6, "ballast.c": 50e3,
+        "support.type": 0, "pad.model": 0, "pad.k": pad.k, "pad.c": pad.c, "pad.eta_max": 0.3, "pad.f_peak": 100.0,
+        "pad.width": t.support.pad_width, "sleeper.mass": dl.sleeper_mass, "ballast.k": dl.ballast.k,
+        "ballast.c": dl.ballast.c,
         "obs.s": 0.3125, "obs.contact_patch": 0.0, "solver.dt": 1e-4, "solver.tol": 1e-3, "solver.memory": 0.3, "solver.n_xi": 16, "solver.f_max": 0.0,
     }
     if wheel_positions is None:

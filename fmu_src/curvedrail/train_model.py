@@ -29,26 +29,15 @@ internal step end, so the result does not depend on h beyond the linear rail inp
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import roughness as rg
-from ._validate import ParameterError
+from .params import METRO_SPEED_M_S, RAIL_DISTANCE_M, metro_direct_fixation
+from ._validate import ParameterError, ParamSpec
 from .errors import ConvergenceError
 from .vehicle import CarParams, ForceDrivenIntegrator, TrainParams, VehicleIntegrator, VehicleModel, metro_car
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """A vehicle FMU parameter: FMI name, unit, description, check, kind ('real', 'int', 'str')."""
-
-    name: str
-    unit: str
-    description: str
-    check: tuple = ("pos",)
-    kind: str = "real"
 
 
 TRAIN_PARAMETERS = (
@@ -98,11 +87,11 @@ _CAR_FIELDS = {
 }
 
 
-def metro_defaults() -> dict:
+def train_defaults() -> dict:
     """Default parameter values: the metro car of the reference paper (140 kN axle load)."""
     c = metro_car("T")
     p = {_CAR_FIELDS[f]: float(getattr(c, f)) for f in _CAR_FIELDS}
-    p.update({"contact.tread": 0, "gravity": 9.81, "speed": 50.0 / 3.6, "s_front": 0.0,
+    p.update({"contact.tread": 0, "gravity": 9.81, "speed": METRO_SPEED_M_S, "s_front": 0.0,
               "roughness.type": 0, "roughness.seed": 1, "roughness.scale": 1.0, "roughness.length": 200.0,
               "roughness.dx": 1e-3, "roughness.fra_class": 6, "roughness.file": "", "solver.h_max": 1e-4})
     return p
@@ -147,7 +136,7 @@ CURVING_PARAMETERS = (
 
 def curving_defaults() -> dict:
     """CURVING_PARAMETERS of the metro case: R = 400 m, no cant, 1.5 m between the contact points."""
-    return {"track.curvature": 1.0 / 400.0, "track.cant": 0.0, "track.rail_distance": 1.5}
+    return {"track.curvature": metro_direct_fixation().curvature, "track.cant": 0.0, "track.rail_distance": RAIL_DISTANCE_M}
 
 
 def curving_forces(params: dict, curving: dict, n_cars: int) -> np.ndarray:
@@ -168,7 +157,7 @@ def validate(params: dict) -> dict:
     if unknown:
         raise ParameterError(f"{unknown[0]} = {params[unknown[0]]!r} is invalid: not a parameter of the train "
                              f"(known: {', '.join(PARAMETER_NAMES)})")
-    p = metro_defaults()
+    p = train_defaults()
     p.update(params)
     return {name: _check(_SPECS[name], p[name]) for name in PARAMETER_NAMES}
 

@@ -67,6 +67,7 @@ import scipy.linalg
 from ._validate import ParameterError, finite, nonnegative, positive
 from .contact import HertzContact, hertz_force
 from .errors import ConvergenceError
+from .params import RAIL_DISTANCE_M
 from .vehicle import CAR_DOFS, GRAVITY, NDOF_CAR, CarParams, TrainParams, metro_car
 
 ROLL_DOFS = ("phi_c", "phi_b1", "phi_b2", "phi_w1", "phi_w2", "phi_w3", "phi_w4")
@@ -82,7 +83,7 @@ class RollParams:
     """Lateral geometry, heights and roll inertias of one car (SI). Spacings are half-spacings
     (centreline to one side); heights above the plane of the contact points (top of rail)."""
 
-    contact_half_spacing_m: float = 0.75          # b0: 2 b0 = 1.5 m, standard gauge 1435 mm
+    contact_half_spacing_m: float = 0.5 * RAIL_DISTANCE_M   # b0: 2 b0 = 1.5 m, standard gauge 1435 mm
     secondary_half_spacing_m: float = 1.0         # b_s: secondary springs 2.0 m apart
     primary_half_spacing_m: float = 1.0           # b_p: primary springs (axle boxes) 2.0 m apart
     carbody_cg_height_m: float = 1.60             # empty carbody
@@ -585,7 +586,7 @@ def _zoh(A, B, h):
 
 # ---------------------------------------------------------------- flat FMI parameters --
 def _specs():
-    from .train_model import ParamSpec
+    from ._validate import ParamSpec
     return (
         ParamSpec("wheelset.b0", "m", "Half the lateral distance between the contact points of a wheelset's wheels"),
         ParamSpec("susp.b_secondary", "m", "Half the lateral spacing of the secondary springs"),
