@@ -16,6 +16,10 @@ Variables (wheels i = 1..N from the front of the train; displacements positive d
   parameters  as CurvedRailTrack (speed, track.*, rail.*, support.type, pad.*, sleeper.mass,
               ballast.*, wheel.s0[i], obs.s, solver.*) and wheel.F_static[i] (static wheel loads,
               N), wheel.radius, contact.tread (Zhai's Hertz constant), roughness.* (as MetroTrain)
+  lateral     (built with lateral = true: the rail in both planes) Fy[i] in: lateral force on the
+              head at wheel i (N, outward, held over the step); uy[i], phi[i] out: the head's lateral
+              displacement (m, outward) and the twist under wheel i (summed when first read after a
+              step); obs.uy, obs.vy, obs.ay out; the parameters of track_model.LATERAL_PARAMETERS
 Defaults and the number of wheels come from CurvedRailTrackContact.json in the resources folder.
 Status: an invalid parameter makes fmi2ExitInitializationMode return fmi2Fatal (logged); a NaN/inf
 input or a step that is not a multiple of the internal step makes fmi2DoStep return fmi2Discard.
@@ -30,7 +34,7 @@ import curvedrail.periodic
 from curvedrail._validate import ParameterError
 from curvedrail.errors import CurvedRailError
 from curvedrail.contact_track import CONTACT_PARAMETERS, ContactTrack, contact_defaults
-from curvedrail.track_model import RAIL_PARAMETERS, TrackUnderTrain, rail_defaults
+from curvedrail.track_model import LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults, rail_defaults
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrackContact.json"
@@ -53,8 +57,12 @@ class CurvedRailTrackContact(ModelSlave):
         self.p = rail_defaults(n)
         self.p.update({f"wheel.F_static[{i}]": 70e3 for i in range(1, n + 1)})
         self.c = contact_defaults()
+        self.lateral = bool(cfg.get("lateral", False))
+        if self.lateral:
+            self.p.update(lateral_defaults(False))
         for key, value in cfg.get("parameters", {}).items():
             (self.c if key in self.c else self.p)[key] = value
+        self.p["lateral"] = int(self.lateral)         # the build's, not a parameter: it shapes the variables
         F0 = [float(self.p[f"wheel.F_static[{i}]"]) for i in range(1, n + 1)]
         self._z, self._vz = [0.0] * n, [0.0] * n
         self._F, self._F_end = list(F0), list(F0)
@@ -93,6 +101,51 @@ class CurvedRailTrackContact(ModelSlave):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=f"Rail vertical {what} at the observation point obs.s, positive down",
                                         getter=self._get(self._obs, k)))
+        if self.lateral:
+            self._register_lateral(cfg)
+
+    def _register_lateral(self, cfg):
+        """The rail in both planes: Fy[i] in; uy[i], phi[i] (summed on first read after a step),
+        obs.uy, obs.vy, obs.ay out; LATERAL_PARAMETERS."""
+        C, V, I, n = Fmi2Causality, Fmi2Variability, Fmi2Initial, self.n
+        self._Fy = [float(x) for x in cfg.get("static_lateral_forces", [0.0] * n)]
+        self._uy, self._phi, self._obs_lat = [0.0] * n, [0.0] * n, [0.0] * 3
+        self._lat_stale = False
+        self.STATE = self.STATE + ("_Fy", "_uy", "_phi", "_obs_lat", "_lat_stale")
+        for spec in LATERAL_PARAMETERS:
+            self.register_parameter(spec.name, self.p, spec.description)
+        for i in range(n):
+            self.register_variable(Real(f"Fy[{i + 1}]", causality=C.input, variability=V.continuous,
+                                        description=f"Lateral force on the rail head at wheel {i + 1}, positive towards "
+                                                    f"the outside of the curve, held over the step",
+                                        getter=self._get(self._Fy, i), setter=self._set(self._Fy, i)))
+        for name, lst, desc in (("uy", self._uy, "Lateral displacement of the rail head under wheel {i}, positive "
+                                                 "towards the outside of the curve"),
+                                ("phi", self._phi, "Rail twist under wheel {i}, positive moving the head outward")):
+            for i in range(n):
+                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
+                                            initial=I.exact, description=desc.format(i=i + 1),
+                                            getter=self._get_before(self._lateral_outputs, lst, i)))
+        for k, (name, what) in enumerate((("obs.uy", "displacement"), ("obs.vy", "velocity"),
+                                          ("obs.ay", "acceleration"))):
+            self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
+                                        description=f"Lateral {what} of the rail head at the observation point obs.s, "
+                                                    f"positive towards the outside of the curve",
+                                        getter=self._get(self._obs_lat, k)))
+
+    def _lateral_outputs(self):
+        """uy, phi of the last step (summed from the force history on the first read after it)."""
+        if not self._lat_stale:
+            return
+        tr = self.model.track
+        tr.gather_outputs()
+        self._uy[:], self._phi[:] = tr.uy.tolist(), tr.phi.tolist()
+        self._lat_stale = False
+
+    def _get_fmu_state(self):
+        if self.lateral:
+            self._lateral_outputs()
+        return super()._get_fmu_state()
 
     def _publish(self):
         m = self.model
@@ -102,11 +155,16 @@ class CurvedRailTrackContact(ModelSlave):
         self._v[:] = m.v.tolist()
         self._lost[:] = m.contact_lost.astype(float).tolist()
         self._obs[:] = list(m.obs)
+        if self.lateral:
+            self._obs_lat[:] = m.track.obs_lateral.tolist()
+            self._lat_stale = True
 
     # -- FMI -------------------------------------------------------------------------------------
     def exit_initialization_mode(self):
         try:
             track = TrackUnderTrain(self.p, self.n, self._cache_dirs + [None])
+            if self.lateral:
+                track.set_lateral_forces(self._Fy)
             F0 = [self.p[f"wheel.F_static[{i}]"] for i in range(1, self.n + 1)]
             self.model = ContactTrack.from_parameters(track, F0, self.c, self.resources)
         except ParameterError as exc:
@@ -119,6 +177,8 @@ class CurvedRailTrackContact(ModelSlave):
 
     def do_step(self, current_time, step_size):
         try:
+            if self.lateral:
+                self.model.track.set_lateral_forces(self._Fy)      # held over the step
             self.model.step(step_size, self._z, self._vz)
         except CurvedRailError as exc:   # bad input or no convergence: fmi2Discard
             self.log_error(f"t = {current_time:.9g} s: {exc}")

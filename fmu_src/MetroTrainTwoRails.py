@@ -15,6 +15,8 @@ nose down, roll positive right side down):
                           which the rail FMUs take as the static positions)
               car[k].a_carbody, car[k].a_pitch, car[k].bogie[j].a, car[k].bogie[j].a_pitch,
               car[k].phi_carbody, car[k].bogie[j].phi (rad), car[k].a_roll (rad/s2)
+              Fy_left[i], Fy_right[i] (built with lateral = true) the quasi-static curving force of
+                          wheel i on each rail's head (N, outward): its static load times a_nc / a_n
   parameters  as MetroTrainContact, and wheelset.b0, susp.b_*, the heights and roll inertias,
               curve.radius, curve.cant, curve.inner_side (curvedrail.vehicle2s.TWO_SIDED_PARAMETERS)
 Status: an invalid parameter gives fmi2Fatal at fmi2ExitInitializationMode, a NaN/inf force
@@ -55,10 +57,12 @@ class MetroTrainTwoRails(ModelSlave):
         try:
             start = ForceDrivenTrain2s(self.p, nc)
             out = [start.F_static_left, start.F_static_right, start.z_left, start.v_left, start.z_right,
-                   start.v_right]
+                   start.v_right, *start.model.curving_forces(start.F_static_left, start.F_static_right)]
             out = [x.tolist() for x in out]
         except ParameterError:
-            out = [[0.0] * n for _ in range(6)]
+            out = [[0.0] * n for _ in range(8)]
+        Y_start = out[6:]
+        out = out[:6]
         self._F_left, self._F_right, self._z_left, self._v_left, self._z_right, self._v_right = out
         self._acc = [0.0] * (9 * nc)       # per car: 6 accelerations of the vertical DOFs, 3 rolls
         self._roll_acc = [0.0] * nc
@@ -93,6 +97,14 @@ class MetroTrainTwoRails(ModelSlave):
                       f"side down", self._acc, a + 7 + j) for j in range(2)]
         for k in range(nc):
             outs.append((f"car[{k + 1}].a_roll", "Carbody roll acceleration, positive right side down", self._roll_acc, k))
+        self.lateral = bool(cfg.get("lateral", False))
+        if self.lateral:               # both planes: the quasi-static curving forces on each rail
+            self._Fy_left, self._Fy_right = Y_start         # start values: those of the default parameters
+            self.STATE = self.STATE + ("_Fy_left", "_Fy_right")
+            for side in SIDES:
+                outs += [(f"Fy_{side}[{i + 1}]", f"Lateral force of wheel {i + 1} on the head of the {side} rail, "
+                          f"positive towards the outside of the curve: its static load times a_nc / a_n (set at the "
+                          f"end of initialisation)", getattr(self, f"_Fy_{side}"), i) for i in range(n)]
         for name, desc, lst, i in outs:
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=desc, getter=self._get(lst, i)))
@@ -117,6 +129,10 @@ class MetroTrainTwoRails(ModelSlave):
         except ParameterError as exc:
             self.log_error(f"invalid parameter: {exc}")
             raise
+        if self.lateral:
+            m = self.model
+            Y = m.model.curving_forces(m.F_static_left, m.F_static_right)
+            self._Fy_left[:], self._Fy_right[:] = Y[0].tolist(), Y[1].tolist()
         self._publish()
 
     def do_step(self, current_time, step_size):

@@ -223,10 +223,12 @@ def test_vehicle_fmu_table_lists_every_variable_of_the_build_in_both_planes(tmp_
 
 
 def test_contact_form_table_lists_every_variable(contact_fmus):
-    _check_table(ROOT / "docs" / "cosimulation.md", "## The contact form's contract", contact_fmus["rail"])
+    _check_table(ROOT / "docs" / "cosimulation.md", "## The contact form's contract", contact_fmus["rail"],
+                 only_in_some_builds=("Fy[]", "uy[]", "phi[]", "obs.uy", "obs.vy", "obs.ay") + LATERAL_VARIABLES[-9:])
 
 
-def test_two_rail_vehicle_fmu_table_lists_every_variable(tmp_path_factory):
+@pytest.mark.parametrize("lateral", [False, True])
+def test_two_rail_vehicle_fmu_table_lists_every_variable(tmp_path_factory, lateral):
     pytest.importorskip("pythonfmu")
     from fmu_builds import small_case
     from railcosim import build, two_rails
@@ -235,6 +237,7 @@ def test_two_rail_vehicle_fmu_table_lists_every_variable(tmp_path_factory):
     case["track"]["rails"] = 2
     case["coupling"] = {"form": "contact"}
     pv, n_cars = two_rails.vehicle_parameters(case)
-    fmu = build.build_fmu("MetroTrainTwoRails", {"n_cars": n_cars, "parameters": pv},
-                          tmp_path_factory.mktemp("docs_two_rails"), two_rails.vehicle_units(n_cars))
-    _check_table(ROOT / "docs" / "two-rails.md", "## The FMUs", fmu)
+    fmu = build.build_fmu("MetroTrainTwoRails", {"n_cars": n_cars, "parameters": pv, "lateral": lateral},
+                          tmp_path_factory.mktemp("docs_two_rails"), two_rails.vehicle_units(n_cars, lateral))
+    _check_table(ROOT / "docs" / "two-rails.md", "## The FMUs", fmu,
+                 only_in_some_builds=() if lateral else ("Fy_left[]", "Fy_right[]"))

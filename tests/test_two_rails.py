@@ -224,3 +224,61 @@ def test_co_simulation_on_both_rails_against_the_monolithic_reference(cache, tmp
     err = 100 * np.sqrt(np.mean(d ** 2)) / np.sqrt(np.mean((ref["F"][sel] - ref["F_static"]) ** 2))
     print(f"{algorithm}: {err:.3f} % of the rms dynamic force")
     assert err <= bound
+
+
+def _passing(t3, V, x, loads, load, resp, f_max):
+    """The response at x the instant the loads (offset behind x, N) pass as they do: the middle
+    of moving_load_response's window (as tests/test_rail_fmu_lateral.py)."""
+    from curvedrail.moving import moving_load_response
+    m = max(abs(o) for o, _ in loads)
+    r = moving_load_response(t3, V, x, list(loads) + [(-m - 1.0, 0.0), (m + 1.0, 0.0)], load=load, response=resp,
+                             f_max=f_max, duration=3.0)
+    i = len(r.time_s) // 2
+    assert abs(r.load_position_m[i] - x) < 1e-9
+    return r.response[i]
+
+
+def test_both_rails_in_both_planes_carry_their_curving_forces(cache, tmp_path):
+    # [fmu] lateral = true with both rails: the vehicle's quasi-static curving forces (each
+    # wheel's static load times a_nc / a_n, outward) on each rail's head, the rails in both planes
+    # (contact form). References: the forces by hand (ΣY = m a_nc over the car: the car's mass
+    # times V²/R without cant), and the head's lateral displacement under each wheel at the end
+    # against the moving-load solution in both planes of that rail (its radius, spacing and
+    # speed; the closed-form cell sum, tests/test_moving_lateral.py) for its static vertical
+    # loads and lateral forces, within 1 % of the largest (the engine at 1e-3 s against the
+    # reference cut at the same Nyquist frequency, 500 Hz; the contact forces' dynamic part,
+    # 0.3 % of them, is left out of the reference).
+    from curvedrail.track_model import track3d_from_parameters
+    from railcosim.two_rails import curving_forces
+    case = _case(400.0, 0.0)
+    case["fmu"] = {"lateral": True}
+    case["simulation"]["dt_s"] = 1e-3
+    case["coupling"]["step_s"] = 1e-3
+    T = 0.2
+    r = run_two_rail_simulation(case, tmp_path / "run", duration=T, fmu_dir=tmp_path / "fmus", progress=False)
+    assert r.report.error is None
+    pv, n_cars = vehicle_parameters(case)
+    Y = curving_forces(pv, n_cars)
+    m_car = pv["car.mass_carbody"] + pv["car.mass_payload"] + 2 * pv["bogie.mass"] + 4 * pv["wheelset.mass"]
+    assert (Y["left"].sum() + Y["right"].sum()) == pytest.approx(m_car * pv["speed"] ** 2 / 400.0, rel=1e-9)
+    rails = rail_parameters(case, static_loads(pv, n_cars))
+    loads = static_loads(pv, n_cars)
+    c, worst = r.columns, 0.0
+    for side in ("left", "right"):
+        p = rails[side]
+        t3, V = track3d_from_parameters({**p, "lateral": 1}), p["speed"]
+        dt = r.summary["rail_step_s"]
+        pos = np.array([p[f"wheel.s0[{i}]"] for i in range(1, 5)]) + V * T
+        got, ref = [], []
+        for i, x in enumerate(pos):
+            lat = [(x - pj, Yj) for pj, Yj in zip(pos, Y[side])]
+            vert = [(x - pj, Fj) for pj, Fj in zip(pos, loads[side])]
+            ref.append(_passing(t3, V, x, lat, "lateral", "lateral", 0.5 / dt)
+                       - _passing(t3, V, x, vert, "force", "lateral", 0.5 / dt))
+            got.append(c[f"uy_rail_{side}_{i + 1}_m"][-1])
+        err = np.abs(np.array(got) - ref).max() / np.abs(ref).max()
+        print(f"{side}: uy {np.round(np.array(got) * 1e3, 4)} mm, reference {np.round(np.array(ref) * 1e3, 4)} mm, "
+              f"error {err:.2e} of the largest")
+        worst = max(worst, err)
+    assert worst < 1e-2
+    assert c["uy_rail_right_1_m"][-1] > c["uy_rail_left_1_m"][-1] > 0.0      # the outer rail carries more

@@ -113,15 +113,19 @@ class ContactTrack:
 
     def _C0(self):
         """The lag-0 compliance matrix of the coming internal step (m/N, n x n) split into its
-        diagonal and the rest: periodic in the step (the lattice of the bay), made once per phase."""
-        conv = self.track.conv
+        diagonal and the rest, and (rail in both planes) the vertical displacements' lag-0
+        compliance to the lateral forces (n x n, else None): periodic in the step (the lattice of
+        the bay), made once per phase."""
+        conv, n = self.track.conv, self.n
         phase = conv.k % conv.table.M
         got = self._C0_cache.get(phase)
         if got is None:
             C0 = conv.predict()[1]
+            zy = np.ascontiguousarray(C0[:n, n:]) if self.track.lateral else None
+            C0 = C0[:n, :n]
             c = np.ascontiguousarray(np.diag(C0))
             off = np.ascontiguousarray(C0 - np.diag(c))
-            got = self._C0_cache[phase] = (c, off, bool(off.any()))
+            got = self._C0_cache[phase] = (c, off, bool(off.any()), zy)
         return got
 
     def _roughness_next(self, k: int) -> np.ndarray:
@@ -143,7 +147,7 @@ class ContactTrack:
     def _solve(self, A, F_prev):
         """(delta, F) with delta = A - C0 (F_prev + F(delta)) / 2 (quasi-Newton on the own
         compliances, the lag-0 coupling between wheels in the residual)."""
-        c, off, cross = self._C0()
+        c, off, cross, _ = self._C0()
         base = A - 0.5 * c * F_prev
         if cross:
             base -= 0.5 * (off @ F_prev)
@@ -180,11 +184,14 @@ class ContactTrack:
         F_sum = np.zeros(self.n)
         F_prev = self.F
         zr = z - self.z0 + self.delta0 + self.u0 - self.r0            # delta = zr + v tau - u + r
+        n = self.n
         for j in range(1, K + 1):
-            A = zr + v * (j * dt) + self._roughness_next(self.k + 1) - conv.free_response(1)
+            A = zr + v * (j * dt) + self._roughness_next(self.k + 1) - conv.free_response(1)[:n]
+            if tr.lateral:                           # the lateral forces held over the step
+                A -= self._C0()[3] @ tr.Fy
             d, F = self._solve(A, F_prev)
             F_rail = 0.5 * (F_prev + F)
-            tr.step(dt, F_rail)
+            tr.step(dt, F_rail, gather=False)        # phi, uy when read (TrackUnderTrain.gather_outputs)
             self.delta = d
             lost |= d <= 0.0
             F_sum += F_rail

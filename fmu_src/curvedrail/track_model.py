@@ -307,17 +307,30 @@ class TrackUnderTrain:
         """The vertical displacements under the wheels of the convolution's output."""
         return u[:self.n].copy() if self.lateral else u
 
-    def _gather(self, F_w=None):
+    def _gather(self, F_w=None, now: bool = True):
         """After a step: the forces F_w (channels, K) of its K internal steps into the history,
-        then the twist and (both planes) the lateral displacement under the wheels."""
+        then (``now``, else on :meth:`gather_outputs`) the twist and (both planes) the lateral
+        displacement under the wheels."""
         if self.history is None:
             return
         if F_w is not None:
             self.history.push(F_w)
+        self._stale = True
+        if now:
+            self.gather_outputs()
+
+    _stale = False
+
+    def gather_outputs(self):
+        """The twist ``phi`` and (both planes) the lateral displacement ``uy`` under the wheels at
+        the end of the last step, summed from the force history (if not done since the step)."""
+        if not self._stale:
+            return
         k = self.conv.k - 1
         self.phi = self.gather_phi.value(self.history, k)
         if self.gather_uy is not None:
             self.uy = self.gather_uy.value(self.history, k)
+        self._stale = False
 
     def initialize(self, F0):
         """Start in the quasi-static state of the forces F0 (N) acting for the whole memory (and
@@ -359,8 +372,9 @@ class TrackUnderTrain:
         self._last_substeps = (h, n)
         return n
 
-    def step(self, h: float, F) -> np.ndarray:
-        """Advance by h with the forces F (N) held constant; displacement under the wheels (m)."""
+    def step(self, h: float, F, gather: bool = True) -> np.ndarray:
+        """Advance by h with the forces F (N) held constant; displacement under the wheels (m).
+        ``gather`` False: phi and uy are summed only when asked for (:meth:`gather_outputs`)."""
         F = self.check_forces(F)
         conv, observer = self.conv, self.observer
         Ff = self._full(F)
@@ -371,7 +385,7 @@ class TrackUnderTrain:
             observer.step(F)
             if self.lateral:
                 self._step_lateral_observers(F)
-        self._gather(np.repeat(Ff[:, None], K, axis=1) if self.history is not None else None)
+        self._gather(np.repeat(Ff[:, None], K, axis=1) if self.history is not None else None, gather)
         self.u = self._split(u)
         self.v = (u - u_old)[:self.n] / self.dt
         self.time += h
@@ -732,6 +746,7 @@ class TrackUnderTrain:
         return self.lateral_observers[0].y + self.lateral_observers[1].y
 
     def get_state(self) -> dict:
+        self.gather_outputs()
         return {"conv": self.conv.get_state(), "obs": self.observer.get_state(), "u": self.u.copy(),
                 "v": self.v.copy(), "time": self.time, "phi": self.phi.copy(),
                 "history": self.history.get_state() if self.history is not None else None,
@@ -753,3 +768,4 @@ class TrackUnderTrain:
                 ob.set_state(st)
         if self.history is not None:
             self.history.set_state(s["history"])
+        self._stale = False

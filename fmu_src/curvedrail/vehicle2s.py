@@ -307,6 +307,16 @@ class TwoSidedVehicleModel:
             self.B[self.wheel_roll_dofs, side * nw + np.arange(nw)] = y
         self.n_cars = nc
 
+    def curving_forces(self, F_left, F_right) -> tuple[np.ndarray, np.ndarray]:
+        """The quasi-static lateral force of each wheel on its rail (N, positive towards the
+        outside of the curve, in the track plane) for the wheel loads F_left, F_right (N): each
+        wheel carries its share of the car's non-compensated force in proportion to its load,
+        Y = Q a_nc / a_n, so that ΣY = m a_nc exactly (one rail's Q a_nc / g, curvedrail.curving,
+        with the load normal to the canted track plane). The creep and flange forces of curving,
+        which load the leading outer wheel most, are a lateral vehicle model's."""
+        k = self.a_nc / self.a_n
+        return np.asarray(F_left, float) * k, np.asarray(F_right, float) * k
+
     def wheel_displacements(self, q) -> tuple[np.ndarray, np.ndarray]:
         """(z_left, z_right) (m, positive down) at the contact points for displacements q."""
         z = self.B.T @ np.asarray(q, float)
