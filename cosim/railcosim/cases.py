@@ -77,8 +77,8 @@ def _roughness_types():
 
 
 def _roll_keys():
-    from .two_rails import ROLL_KEYS
-    return ROLL_KEYS
+    from curvedrail.vehicle2s import ROLL_CASE_KEYS
+    return tuple(ROLL_CASE_KEYS)
 
 
 def _algorithms():
@@ -157,7 +157,7 @@ CASE_KEYS: dict = {
               Key("speed_m_per_s", NUMBER, core=("speed", "speed_m_per_s"), limits=(None, 150.0)),
               Key("front_position_m", NUMBER, core="s_front"),
               Key("contact_offset_m", NUMBER, core="wheel.e[1]_m"), Key("roll", TABLE)),
-    "train.roll": lambda: tuple(Key(k, NUMBER) for k in _roll_keys()),   # railcosim.two_rails.ROLL_KEYS
+    "train.roll": lambda: tuple(Key(k, NUMBER) for k in _roll_keys()),   # curvedrail.vehicle2s.ROLL_CASE_KEYS
     "roughness": (Key("type", STRING, _roughness_types), Key("seed", INTEGER, core="roughness.seed"),
                   Key("scale", NUMBER, core="roughness.scale", limits=(None, 100.0)), Key("length_m", NUMBER, core="roughness.length"),
                   Key("dx_m", NUMBER, core="roughness.dx"), Key("fra_class", INTEGER, core="roughness.fra_class"),

@@ -31,16 +31,6 @@ from .master import Connection, Master, Recorder
 
 RAILS = ("left", "right")                   # left = inner rail of a curve
 FILES = {"rail": "CurvedRailTrackContact.fmu", "vehicle": "MetroTrainTwoRails.fmu"}
-#: [train.roll] keys -> the two-sided car's FMI parameters (curvedrail.vehicle2s.TWO_SIDED_PARAMETERS)
-ROLL_PARAMETERS = {
-    "secondary_half_spacing_m": "susp.b_secondary", "primary_half_spacing_m": "susp.b_primary",
-    "carbody_cg_height_m": "car.h_carbody", "payload_cg_height_m": "car.h_payload", "bogie_cg_height_m": "bogie.h",
-    "wheelset_cg_height_m": "wheelset.h", "secondary_roll_centre_height_m": "susp.h_secondary",
-    "primary_roll_centre_height_m": "susp.h_primary", "carbody_roll_inertia_kgm2": "car.inertia_roll_carbody",
-    "payload_roll_inertia_kgm2": "car.inertia_roll_payload", "bogie_roll_inertia_kgm2": "bogie.inertia_roll",
-    "wheelset_roll_inertia_kgm2": "wheelset.inertia_roll",
-}
-ROLL_KEYS = tuple(ROLL_PARAMETERS)
 
 
 def rails_of(case: dict) -> int:
@@ -97,18 +87,18 @@ def rail_scales(case: dict) -> dict[str, float]:
 def vehicle_parameters(case: dict) -> tuple[dict, int]:
     """Flat parameters of MetroTrainTwoRails and the number of cars: the train's (as the one-rail
     vehicle), the contact points' offset, the curve and cant, ``[train.roll]``."""
-    from curvedrail.vehicle2s import validate_two_sided
+    from curvedrail.vehicle2s import ROLL_CASE_KEYS, validate_two_sided
     p, n_cars = build.vehicle_parameters_from_case(case)
     R = centre_radius(case)
     p.update({"wheelset.b0": half_distance(case), "curve.radius": 0.0 if math.isinf(R) else R,
               "curve.cant": float(case.get("track", {}).get("cant_m", 0.0)), "curve.inner_side": 0})
     roll = case.get("train", {}).get("roll", {})
-    p.update({ROLL_PARAMETERS[k]: float(x) for k, x in roll.items()})
+    p.update({ROLL_CASE_KEYS[k]: float(x) for k, x in roll.items()})
     try:
         p = validate_two_sided(p)
     except cases.ParameterError as exc:
         msg = str(exc)
-        for key, name in ROLL_PARAMETERS.items():
+        for key, name in ROLL_CASE_KEYS.items():
             msg = msg.replace(f"{name} =", f"[train.roll] {key} =")
         raise cases.ParameterError(msg) from None
     return p, n_cars

@@ -631,6 +631,9 @@ _ROLL_FIELDS = {
     "carbody_roll_inertia_kgm2": "car.inertia_roll_carbody", "payload_roll_inertia_kgm2": "car.inertia_roll_payload",
     "bogie_roll_inertia_kgm2": "bogie.inertia_roll", "wheelset_roll_inertia_kgm2": "wheelset.inertia_roll",
 }
+#: The car's roll data as a case file names it (``[train.roll]``: the RollParams fields) -> its FMI
+#: parameter (the contact points' half distance comes from the track's rail distance instead).
+ROLL_CASE_KEYS = {k: name for k, name in _ROLL_FIELDS.items() if k != "contact_half_spacing_m"}
 #: The two-sided car's parameters beyond :data:`curvedrail.train_model.TRAIN_PARAMETERS` (ParamSpec).
 TWO_SIDED_PARAMETERS = _specs()
 
