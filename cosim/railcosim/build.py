@@ -666,9 +666,10 @@ def check_fmu_inputs(case: dict) -> None:
         v.finite("obs.s_m", p["obs.s"])
         v.in_range("obs.contact_patch_m", p["obs.contact_patch"], 0.0, p["track.spacing"] / 16.0)
         if lateral_of(case):           # the rail in both planes: its section, fasteners, curving forces
-            if form_of(case) == "contact":
-                raise cases.ParameterError("[fmu] lateral = true is invalid with [coupling] form = 'contact': the rail in "
-                                     "both planes is built in the force form only")
+            if form_of(case) == "contact" and case.get("track", {}).get("rails", 1) != 2:
+                raise cases.ParameterError("[fmu] lateral = true is invalid with [coupling] form = 'contact' on one rail: "
+                                           "the contact form in both planes is built for both rails ([track] rails "
+                                           "= 2) only; one rail in both planes runs in the force form")
             track_model.track3d_from_parameters(p)
             curving_forces(case, model.static_wheel_loads())
         veh, n_cars = vehicle_parameters_from_case(case)

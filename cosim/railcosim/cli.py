@@ -125,8 +125,9 @@ def _check_simulate(args) -> None:
 
     if args.case is None:                     # demo
         if getattr(args, "lateral", False) and getattr(args, "two_rails", False):
-            raise cases.ParameterError("--lateral and --two-rails are invalid together: the two rails are vertical "
-                                       "for now (choose one)")
+            raise cases.ParameterError("--lateral and --two-rails are invalid together: the demo runs one of them "
+                                       "(both rails in both planes: [fmu] lateral = true in a copy of "
+                                       "metro_r400_two_rails, docs/two-rails.md)")
         args.case = ("metro_r400_lateral" if getattr(args, "lateral", False) else
                      "metro_r400_two_rails" if getattr(args, "two_rails", False) else "metro_r400")
     case = _load(args)
