@@ -227,8 +227,6 @@ def test_point_with_cached_tables_does_not_wait_for_their_locks(runs, tmp_path):
     import subprocess
     import sys
 
-    from curvedrail import greens
-
     cache = runs["base"] / "cache2"
     r = next(r for r in runs[2].records if r["status"] == "ok")
     case = sw.point_case(_case(), r["params"], {"dt_s": STEP, "duration_s": DURATION})

@@ -11,7 +11,6 @@ References, independent of the master and the FMUs:
 
 Run: PYTHONPATH=fmu_src:cosim pytest tests/test_coupling.py (about 1 min; builds the FMUs).
 """
-import csv
 import json
 import math
 from pathlib import Path

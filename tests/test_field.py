@@ -14,7 +14,7 @@ import scipy.linalg
 
 import references as ref
 from curvedrail import (CHN60, DirectFixation, DoubleLayer, Hysteretic, Kelvin, ParameterError,
-                        PeriodicTrack, RailSection, Track, Zener, ballasted_double_layer,
+                        PeriodicTrack, Track, Zener, ballasted_double_layer,
                         metro_direct_fixation)
 from curvedrail import field
 

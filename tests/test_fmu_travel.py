@@ -124,7 +124,7 @@ def test_fmus_run_with_plain_fmpy_in_a_fresh_environment(tmp_path_factory, tmp_p
 @pytest.mark.parametrize("master_variables", [True, False])
 def test_variable_counts_of_the_builds(tmp_path_factory, master_variables):
     from railcosim import cases
-    from railcosim.build import build_rail_fmu, build_vehicle_fmu, master_variables_of, substeps_of
+    from railcosim.build import master_variables_of, substeps_of
     from railcosim.fmus import build_fmus  # noqa: F401  (the same path as build-fmus)
 
     case = cases.load_case("metro_r400")             # the shipped case: substeps = 8, 24 wheels

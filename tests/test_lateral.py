@@ -24,7 +24,7 @@ import references as ref
 from curvedrail import CHN60, DirectFixation, Kelvin, ParameterError, PeriodicTrack, Track
 from curvedrail.field3d import (LAYOUT12, LAYOUT14, field_matrix3d, layout3d_for, load_jump3d, point_matrix,
                                 response_row, state_scale3d, support_stiffness)
-from curvedrail.lateral import (BALLASTED_LATERAL, LateralSection, LateralSupport, Track3D, ballasted_3d,
+from curvedrail.lateral import (LateralSection, LateralSupport, Track3D, ballasted_3d,
                                 metro_3d)
 from curvedrail.periodic3d import PeriodicTrack3D, support_stiffness_of
 
@@ -262,7 +262,7 @@ def _finite_track_receptance(t3, f, n_bays, xi_node, n_el=4):
     centre support (0: on it, n_el/2: mid-bay)."""
     rail, d = t3.track.rail, t3.track.spacing
     lay = layout3d_for(rail)
-    h, n = lay.half, lay.n
+    h = lay.half
     D = state_scale3d(rail, d)
     ell = d / n_el
     n_nodes = n_bays * n_el + 1

@@ -10,7 +10,6 @@ self-convergence in dt (the finest step as reference).
 from types import SimpleNamespace
 
 import numpy as np
-import pytest
 
 from curvedrail import DirectFixation, PeriodicTrack, metro_direct_fixation
 from curvedrail import roughness as rg

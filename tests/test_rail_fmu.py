@@ -12,14 +12,12 @@ stops at the Nyquist frequency of dt, -0.3..-0.44 % on this track at dt = 5e-4 s
 defaults truncate the kernels' memory and prune pairs at solver.tol = 1e-3 of the self-kernel's
 static sum (at most 0.1 % per kernel, 3 kernels per wheel here). Tolerances are set from these.
 """
-import math
 import os
 import subprocess
 import sys
 import textwrap
 import xml.etree.ElementTree as ET
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -11,8 +11,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 from . import build as _build, cases
 from .cases import DEFAULT_MAPPING, default_duration
 from .fmi import Slave

@@ -276,9 +276,9 @@ def compute_table(name: str, kind: str, args: tuple) -> dict:
         with table_lock(cache, name):
             existed = (cache / name).exists()
             if kind == "greens":
-                t = greens.greens_table(*args[:7], cache=[cache], f_max=args[7], offsets=args[8], response=args[9])
+                greens.greens_table(*args[:7], cache=[cache], f_max=args[7], offsets=args[8], response=args[9])
             else:
-                t = greens.observation_table(*args[:5], cache=[cache], speed=args[5])
+                greens.observation_table(*args[:5], cache=[cache], speed=args[5])
         return {"name": name, "computed": not existed, "wall_s": time.perf_counter() - t0,
                 "pid": os.getpid(), "error": None}
     except Exception as exc:
