@@ -239,18 +239,19 @@ def _passing(t3, V, x, loads, load, resp, f_max):
 
 
 def test_both_rails_in_both_planes_carry_their_curving_forces(cache, tmp_path):
-    # [fmu] lateral = true with both rails: the vehicle's quasi-static curving forces (each
-    # wheel's static load times a_nc / a_n, outward) on each rail's head, the rails in both planes
-    # (contact form). References: the forces by hand (ΣY = m a_nc over the car: the car's mass
-    # times V²/R without cant), and the head's lateral displacement under each wheel at the end
-    # against the moving-load solution in both planes of that rail (its radius, spacing and
-    # speed; the closed-form cell sum, tests/test_moving_lateral.py) for its static vertical
-    # loads and lateral forces, within 1 % of the largest (the engine at 1e-3 s against the
-    # reference cut at the same Nyquist frequency, 500 Hz; the contact forces' dynamic part,
-    # 0.3 % of them, is left out of the reference).
+    # [fmu] lateral = true with both rails: the vehicle's quasi-static lateral forces (each wheel's
+    # static load times a_nc / a_n, positive outward) on each rail's head, the rails in both
+    # planes (contact form). The case: straight track with 100 mm of cant (both rails share their
+    # tables, half the cost of a curve; a_nc = -g sin(theta) = -0.65 m/s², the car leans onto the
+    # lower, left rail). References: the forces by hand (ΣY = m a_nc over the car), and the head's
+    # lateral displacement under each wheel at the end against the moving-load solution in both
+    # planes of that rail (the closed-form cell sum, tests/test_moving_lateral.py) for its static
+    # vertical loads and lateral forces, within 1 % of the largest (the engine at 1e-3 s against
+    # the reference cut at the same Nyquist frequency, 500 Hz; the contact forces' dynamic part,
+    # 0.3 % of them, is left out of the reference; measured 0.48 %).
     from curvedrail.track_model import track3d_from_parameters
     from railcosim.two_rails import curving_forces
-    case = _case(400.0, 0.0)
+    case = _case("inf", 0.1)
     case["fmu"] = {"lateral": True}
     case["simulation"]["dt_s"] = 1e-3
     case["coupling"]["step_s"] = 1e-3
@@ -260,7 +261,8 @@ def test_both_rails_in_both_planes_carry_their_curving_forces(cache, tmp_path):
     pv, n_cars = vehicle_parameters(case)
     Y = curving_forces(pv, n_cars)
     m_car = pv["car.mass_carbody"] + pv["car.mass_payload"] + 2 * pv["bogie.mass"] + 4 * pv["wheelset.mass"]
-    assert (Y["left"].sum() + Y["right"].sum()) == pytest.approx(m_car * pv["speed"] ** 2 / 400.0, rel=1e-9)
+    a_nc = -pv["gravity"] * 0.1 / (2 * pv["wheelset.b0"])           # -g sin(theta), sin(theta) = h / (2 b0)
+    assert (Y["left"].sum() + Y["right"].sum()) == pytest.approx(m_car * a_nc, rel=1e-9)
     rails = rail_parameters(case, static_loads(pv, n_cars))
     loads = static_loads(pv, n_cars)
     c, worst = r.columns, 0.0
@@ -281,4 +283,4 @@ def test_both_rails_in_both_planes_carry_their_curving_forces(cache, tmp_path):
               f"error {err:.2e} of the largest")
         worst = max(worst, err)
     assert worst < 1e-2
-    assert c["uy_rail_right_1_m"][-1] > c["uy_rail_left_1_m"][-1] > 0.0      # the outer rail carries more
+    assert c["uy_rail_left_1_m"][-1] < c["uy_rail_right_1_m"][-1] < 0.0      # inward; the lower rail carries more
