@@ -320,9 +320,9 @@ def result_columns(raw: dict) -> dict:
 def one_rail_view(cols: dict, side: str) -> dict:
     """The columns of one rail under the one-rail names (for railcosim.outcome.summarize)."""
     out = {"time_s": cols["time_s"]}
-    tag = f"_{side}_"
+    tag = f"_{side}_"                      # every rail column holds it (F_contact_left_1_N, obs_a_left_m_per_s2)
     for k, v in cols.items():
-        if tag in k or k.endswith(f"_{side}_m") or k.endswith(f"_{side}_m_per_s") or k.endswith(f"_{side}_m_per_s2"):
+        if tag in k:
             out[k.replace(f"_{side}", "", 1)] = v
     return out
 
