@@ -6,7 +6,7 @@ default demo, measured in one run, and libcosim's run of the SSP archive against
 Runs, one after the other on the same machine:
 1. the default demo (force form, pipelined, 8 internal steps per communication step) through
    ``run_simulation`` (what ``curvedrail demo`` runs);
-2. the contact form through our master (``railcosim.contact_form``, Jacobi, 1e-4 s);
+2. the contact form through our master (``railcosim.jobs.contact_form``, Jacobi, 1e-4 s);
 3. libcosim (libcosimpy, in a subprocess) on CurvedRailCosimContact.ssp: its own SSP reader,
    initialisation and fixed-step Jacobi, 1e-4 s.
 Prints the real-time factor of each (co-simulation wall time / simulated time; libcosim's from
@@ -70,13 +70,13 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     from railcosim import cases
-    from railcosim.build import contact_steps
-    from railcosim.contact_form import ensure_contact_fmus, master_for
+    from railcosim.fmus.build import contact_steps
+    from railcosim.jobs.contact_form import ensure_contact_fmus, master_for
     from railcosim.fmi import Slave
-    from railcosim.master import Recorder
+    from railcosim.coupling.master import Recorder
     from railcosim.cases import default_duration
-    from railcosim.simulate import run_simulation
-    from railcosim import ssp
+    from railcosim.jobs.simulate import run_simulation
+    from railcosim.fmus import ssp
 
     case = cases.load_case("metro_r400")
     T = a.duration or default_duration(case)

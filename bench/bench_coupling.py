@@ -4,7 +4,7 @@ The metro case (cosim/railcosim/case_files/metro_r400.toml) reduced to one trail
 50 km/h on the R = 400 m direct-fixation track with the EN ISO 3095 limit roughness (seed 1,
 200 m periodic profile, dx 1 mm: the vehicle FMU's defaults). For each communication step h the
 FMUs are built for that step (the rail's Green's function table has internal step h) and the
-monolithic solver (curvedrail.monolithic) is built on the SAME table (the rail FMU's own
+monolithic solver (curvedrail.models.monolithic) is built on the SAME table (the rail FMU's own
 TrackUnderTrain table), the same vehicle (VehicleModel(train_from(case)), checked against the
 vehicle FMU's flat parameters) and the SAME roughness profile (train_model.roughness_from_parameters
 of the vehicle FMU's parameters). Both start in static equilibrium (rail preloaded with the static
@@ -50,7 +50,7 @@ def make_case(step: float, cars: str = "T", roughness: str = "iso3095", seed: in
 
 
 def fmu_dir_for(case: dict, root: Path) -> Path:
-    from railcosim.build import stamp
+    from railcosim.fmus.build import stamp
     return Path(root) / f"fmus_{stamp(case)}"
 
 
@@ -58,8 +58,8 @@ def cosim(case: dict, algorithm: str, interface: bool, fmu_root: Path, duration:
           tol: float = 1e-6, max_iter: int = 10, h_max: float | None = None) -> dict:
     """One co-simulation through the project master; records F and F_mean of every wheel, u, obs.u."""
     from railcosim.fmi import Slave
-    from railcosim.master import Master, Recorder
-    from railcosim.simulate import _n_wheels, connections, ensure_fmus
+    from railcosim.coupling.master import Master, Recorder
+    from railcosim.jobs.simulate import _n_wheels, connections, ensure_fmus
 
     h = float(case["simulation"]["dt_s"])
     T = float(duration or case["simulation"]["duration_s"])
@@ -84,10 +84,11 @@ def cosim(case: dict, algorithm: str, interface: bool, fmu_root: Path, duration:
 
 def monolithic_parts(case: dict):
     """(model, table, roughness) of the monolithic reference, identical to what the FMUs use."""
-    from curvedrail import train_model as tm
-    from curvedrail.track_model import TrackUnderTrain
+    from curvedrail.models import train_model as tm
+    from curvedrail.models.track_model import TrackUnderTrain
     from curvedrail.vehicle import VehicleModel
-    from railcosim import build, cases
+    from railcosim.fmus import build
+    from railcosim import cases
 
     model = VehicleModel(cases.train_from(case))
     s0 = model.wheel_positions(cases.front_position(case))
@@ -107,7 +108,7 @@ def monolithic_parts(case: dict):
 
 
 def monolithic(case: dict, duration: float | None = None, h_max: float | None = None) -> dict:
-    from curvedrail.monolithic import MonolithicSolver
+    from curvedrail.models.monolithic import MonolithicSolver
 
     model, table, rough = monolithic_parts(case)
     T = float(duration or case["simulation"]["duration_s"])
@@ -222,7 +223,7 @@ def table_md(res: dict) -> str:
 
 
 # ----------------------------------------------------------------------------------------------
-# The contact-in-track form (railcosim.contact_form): plain Jacobi and Gauss-Seidel, no interface
+# The contact-in-track form (railcosim.jobs.contact_form): plain Jacobi and Gauss-Seidel, no interface
 # variables. The rail keeps its internal step dt = min(h, 1e-4 s) whatever the communication step
 # h (a whole number of internal steps), so the reference is the monolithic solver at dt on the
 # same table, sampled at the communication points.
@@ -232,10 +233,10 @@ CONTACT_ALGOS = ("jacobi", "gauss-seidel")
 
 def contact_cosim(case: dict, algorithm: str, h: float, fmu_root: Path, duration: float) -> dict:
     """One co-simulation of the contact form through the project master; records F_end, F, u, obs.u."""
-    from railcosim.build import contact_steps, stamp
-    from railcosim.contact_form import ensure_contact_fmus, master_for
+    from railcosim.fmus.build import contact_steps, stamp
+    from railcosim.jobs.contact_form import ensure_contact_fmus, master_for
     from railcosim.fmi import Slave
-    from railcosim.master import Recorder
+    from railcosim.coupling.master import Recorder
 
     case = dict(case, coupling={"form": "contact", "step_s": h})
     dt, h = contact_steps(case)

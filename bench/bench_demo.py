@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from railcosim import cases
-from railcosim.simulate import run_simulation
+from railcosim.jobs.simulate import run_simulation
 
 
 def machine_reference() -> float:

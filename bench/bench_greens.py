@@ -6,7 +6,7 @@ convolution step for 1, 4, 8 and 24 wheels (target < 50 µs for 24 wheels) with 
 engine (ExpTailConvolution) and with the plain convolution of the whole memory (Convolution),
 against a baseline measured in the same run: one numpy dot product of the plain convolution's
 total length (its arithmetic floor). Track: the metro case as the rail FMU builds it (rail loss
-factor 0.02, curvedrail.track_model.rail_defaults).
+factor 0.02, curvedrail.models.track_model.rail_defaults).
 
     python bench/bench_greens.py [--dt 1e-4]
 """
@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from curvedrail.greens import Convolution, ExpTailConvolution, compute_greens, greens_table
-from curvedrail.track_model import rail_defaults, track_from_parameters
+from curvedrail.models.track_model import rail_defaults, track_from_parameters
 from curvedrail.vehicle import VehicleModel, metro_train
 
 

@@ -1,10 +1,10 @@
 """Benchmark: receptance of the full 3D cell (both planes) against the vertical one, same run.
 
 4000 frequencies from 1 Hz to 5 kHz on the metro track (R = 400 m), loads above a support and
-at mid-span, the response at mid-span: the 3D solver (curvedrail.periodic3d.PeriodicTrack3D,
+at mid-span, the response at mid-span: the 3D solver (curvedrail.track.periodic3d.PeriodicTrack3D,
 14 states, the whole 3 x 3 receptance matrix of vertical force / lateral force at the head /
 torque against vertical / lateral head displacement / twist) and the existing vertical one
-(curvedrail.periodic.PeriodicTrack, 8 states, the vertical point/transfer receptance). Each
+(curvedrail.track.periodic.PeriodicTrack, 8 states, the vertical point/transfer receptance). Each
 timing is the best of --repeat runs (other processes share the cores). Target (issue 18): the
 3D cell at >= 5 000 frequencies per second.
 
@@ -17,9 +17,9 @@ import time
 
 import numpy as np
 
-from curvedrail.lateral import metro_3d
-from curvedrail.periodic import PeriodicTrack
-from curvedrail.periodic3d import PeriodicTrack3D
+from curvedrail.track.lateral import metro_3d
+from curvedrail.track.periodic import PeriodicTrack
+from curvedrail.track.periodic3d import PeriodicTrack3D
 
 
 def vertical(track, f, xis, x):

@@ -1,4 +1,4 @@
-"""Benchmark of the monolithic vehicle-track reference (curvedrail.monolithic).
+"""Benchmark of the monolithic vehicle-track reference (curvedrail.models.monolithic).
 
 The metro pass-by of the reference paper: 6 cars (T-M-T-M-M-T) at 50 km/h on the R = 400 m
 direct-fixation track of the metro case (its rail loss factor 0.02 at 1 kHz included: the undamped
@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from curvedrail import roughness as rg
+from curvedrail.vehicle import roughness as rg
 from curvedrail.greens import greens_table
-from curvedrail.monolithic import MonolithicSolver
+from curvedrail.models.monolithic import MonolithicSolver
 from curvedrail.vehicle import VehicleModel, metro_train
 
 

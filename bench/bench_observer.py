@@ -13,8 +13,8 @@ import time
 import numpy as np
 
 from railcosim import cases
-from railcosim.build import rail_parameters_from_case
-from curvedrail.track_model import TrackUnderTrain
+from railcosim.fmus.build import rail_parameters_from_case
+from curvedrail.models.track_model import TrackUnderTrain
 from curvedrail.vehicle import VehicleModel
 
 

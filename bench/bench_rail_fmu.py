@@ -99,7 +99,7 @@ def loop(s, vr, n, h, n_steps, F0):
 
 
 def main(n_steps=20000):
-    from railcosim.fmus import build_fmus
+    from railcosim.jobs.build_fmus import build_fmus
 
     h = 1e-4
     with tempfile.TemporaryDirectory(prefix="bench_rail_fmu_") as tmp:

@@ -1,6 +1,6 @@
 """Benchmark: periodic-track receptance, 4000 frequencies from 1 Hz to 5 kHz, two load positions.
 
-Prints frequencies per second of the vectorized solver (curvedrail.periodic.PeriodicTrack) and the
+Prints frequencies per second of the vectorized solver (curvedrail.track.periodic.PeriodicTrack) and the
 ratio against a straightforward per-frequency loop measured in the same run (one scipy.linalg.expm
 and one eigen-decomposition per frequency in plain Python). Targets (issue 2): >= 10 000 frequencies
 per second, >= 10 x the plain loop.
@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg
 
 from curvedrail import PeriodicTrack, metro_direct_fixation
-from curvedrail.field import field_matrix, layout_for, load_jump, point_support_matrix, state_scale
+from curvedrail.track.field import field_matrix, layout_for, load_jump, point_support_matrix, state_scale
 
 
 def plain_loop(track, f, load_positions, x):

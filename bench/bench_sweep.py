@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from railcosim import cases
-from railcosim import sweep as sw
+from railcosim.jobs import sweep as sw
 
 STEP, DURATION = 5e-4, 0.25
 SPEEDS = [0.625 / (m * STEP) for m in (80, 90, 100, 125)]   # 15.6, 13.9, 12.5, 10 m/s: the lattice fits STEP

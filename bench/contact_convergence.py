@@ -3,7 +3,7 @@ and the time step, and the rail loss factor's effect (issue 16).
 
 One metro car (4 wheels; the leading wheel's force on a smooth rail is the sleeper-passing
 excitation of its own car, the other cars 19 m and more away add below 1e-3 of it through the
-rail) on the metro track, coupled monolithically (curvedrail.monolithic.MonolithicSolver: the
+rail) on the metro track, coupled monolithically (curvedrail.models.monolithic.MonolithicSolver: the
 rail's Green's kernels and the vehicle with Hertz contact in one implicit step). Dynamic force of
 the leading wheel F - F_static over t in [t0, t0 + T]: rms total and in octave bands 16 Hz - 2 kHz.
 
@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from curvedrail.greens import greens_table
-from curvedrail.monolithic import MonolithicSolver
-from curvedrail.track_model import rail_defaults, track_from_parameters
+from curvedrail.models.monolithic import MonolithicSolver
+from curvedrail.models.track_model import rail_defaults, track_from_parameters
 from curvedrail.vehicle import TrainParams, VehicleModel, metro_car
 
 OCTAVES = 1000.0 * 2.0 ** np.arange(-6, 2)      # 15.6 Hz .. 2 kHz

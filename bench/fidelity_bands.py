@@ -1,8 +1,8 @@
 """The rail engine with static wheel loads against the exact moving-load solution (issue 16).
 
-Drives curvedrail.track_model.TrackUnderTrain (the rail FMU's engine, metro case defaults) with
+Drives curvedrail.models.track_model.TrackUnderTrain (the rail FMU's engine, metro case defaults) with
 constant forces equal to the static wheel loads over the pass-by and compares obs.u and the
-1/3-octave bands of obs.a with curvedrail.moving.moving_load_response (f_max 10 kHz and the free
+1/3-octave bands of obs.a with curvedrail.track.moving.moving_load_response (f_max 10 kHz and the free
 rail's shear waves above it up to f_tail 200 kHz: the images of the kink), sampled at the engine's times and passed through obs.a's second difference. Window: front wheel 10 m before
 to last wheel 10 m after the observation point.
 
@@ -17,11 +17,11 @@ import time
 
 import numpy as np
 
-from curvedrail.moving import moving_load_response
-from curvedrail.track_model import TrackUnderTrain
+from curvedrail.track.moving import moving_load_response
+from curvedrail.models.track_model import TrackUnderTrain
 from railcosim import cases
-from railcosim.build import rail_parameters_from_case
-from railcosim.spectra import band_levels, third_octave_bands
+from railcosim.fmus.build import rail_parameters_from_case
+from railcosim.output.spectra import band_levels, third_octave_bands
 
 
 def main():

@@ -5,7 +5,7 @@ A rigid monoblock sleeper of length L (2.5 m) under both rails (rail seats at ±
 ballast spread evenly under it: loads on the two rails split into a symmetric part (the sleeper
 bounces: per rail seat half its mass m_s and half the ballast, the half-sleeper model) and an
 antisymmetric part (the sleeper rolls: per seat the mass I_s/(2 a²) = m L²/(12 · 2 a²) · 2 and the
-ballast k L²/(12 a²)). With H_s, H_a the rail's receptances of the two (curvedrail.periodic on the
+ballast k L²/(12 a²)). With H_s, H_a the rail's receptances of the two (curvedrail.track.periodic on the
 ballasted preset, params.ballasted_double_layer), H_LL = (H_s + H_a)/2 and H_LR = (H_s − H_a)/2.
 Printed: the largest |H_LR / H_LL| over 1 Hz–5 kHz and where, and the static ratio. Valid below
 the sleeper's first bending mode (a rigid sleeper); a bending sleeper couples the rails more.
@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from curvedrail.params import Kelvin, ballasted_double_layer
-from curvedrail.periodic import PeriodicTrack
+from curvedrail.track.periodic import PeriodicTrack
 
 L, A = 2.5, 0.75                   # sleeper length, half the distance between the rail seats (m)
 

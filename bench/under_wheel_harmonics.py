@@ -11,7 +11,7 @@ import sys
 import numpy as np
 
 from curvedrail.greens import ExpTailConvolution, greens_table
-from curvedrail.track_model import rail_defaults, track_from_parameters
+from curvedrail.models.track_model import rail_defaults, track_from_parameters
 
 
 def harmonics(n_xi, window=None, F=70e3):

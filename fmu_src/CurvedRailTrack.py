@@ -1,4 +1,4 @@
-"""pythonfmu entry script of the rail FMU: FMI variables <-> curvedrail.track_model (no physics here).
+"""pythonfmu entry script of the rail FMU: FMI variables <-> curvedrail.models.track_model (no physics here).
 
 Variables (wheels i = 1..N numbered from the front of the train; positions are arc lengths):
   inputs      F[i]      contact force on the rail at wheel i (N, positive pressing the rail down)
@@ -20,7 +20,7 @@ Variables (wheels i = 1..N numbered from the front of the train; positions are a
               (built with substeps K: F_sub in; u_sub, u_free_sub, C_sub, u_next, u_free_sub_next,
               C_sub_next, obs.*_sub out; calculated parameters own.*: the own-kernel table)
   parameters  speed, track.*, rail.*, support.type, pad.*, sleeper.mass, ballast.*, wheel.s0[i],
-              obs.s, solver.*  (see curvedrail.track_model.RAIL_PARAMETERS)
+              obs.s, solver.*  (see curvedrail.models.track_model.RAIL_PARAMETERS)
 The number of wheels and the default values come from CurvedRailTrack.json in the resources
 folder (written by `curvedrail build-fmus`). Status on failure: an invalid parameter makes
 fmi2ExitInitializationMode return fmi2Fatal (pythonfmu turns exceptions into fmi2Fatal) with the
@@ -35,9 +35,11 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 
-import curvedrail.periodic
+import curvedrail_fmi
+curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
+import curvedrail.track.periodic
 from curvedrail._validate import ParameterError
-from curvedrail.track_model import (LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults,
+from curvedrail.models.track_model import (LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults,
                                    rail_defaults, pack_rows)
 from curvedrail_fmi import ModelSlave
 
@@ -45,7 +47,7 @@ CONFIG = "CurvedRailTrack.json"
 LATERAL_OBS = (("obs.uy", "displacement"), ("obs.vy", "velocity"), ("obs.ay", "acceleration"))
 # No worker threads inside the FMU: it runs inside its host's interpreter through pythonfmu, and
 # Python threads started from there have coincided with crashed hosts.
-curvedrail.periodic.THREADS = 1
+curvedrail.track.periodic.THREADS = 1
 
 
 class CurvedRailTrack(ModelSlave):

@@ -1,7 +1,7 @@
 """pythonfmu entry script of the rail FMU in the contact-in-track form (no physics here).
 
 The rail holds the wheel-rail Hertz contact and the combined roughness and solves them with the
-rail in every internal step (curvedrail.contact_track): wheel motion in, contact force out, so
+rail in every internal step (curvedrail.models.contact_track): wheel motion in, contact force out, so
 that a plain fixed-step master (Jacobi, Gauss-Seidel) stays stable.
 
 Variables (wheels i = 1..N from the front of the train; displacements positive down):
@@ -30,15 +30,17 @@ from pathlib import Path
 from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
-import curvedrail.periodic
+import curvedrail_fmi
+curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
+import curvedrail.track.periodic
 from curvedrail._validate import ParameterError
 from curvedrail.errors import CurvedRailError
-from curvedrail.contact_track import CONTACT_PARAMETERS, ContactTrack, contact_defaults
-from curvedrail.track_model import LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults, rail_defaults
+from curvedrail.models.contact_track import CONTACT_PARAMETERS, ContactTrack, contact_defaults
+from curvedrail.models.track_model import LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults, rail_defaults
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrackContact.json"
-curvedrail.periodic.THREADS = 1          # no worker threads inside a host's interpreter
+curvedrail.track.periodic.THREADS = 1          # no worker threads inside a host's interpreter
 
 
 class CurvedRailTrackContact(ModelSlave):

@@ -1,4 +1,4 @@
-"""pythonfmu entry script of the vehicle FMU: FMI variables <-> curvedrail.train_model (no physics here).
+"""pythonfmu entry script of the vehicle FMU: FMI variables <-> curvedrail.models.train_model (no physics here).
 
 Variables (wheels i = 1..N numbered from the front of the train, cars k = 1..n_cars, bogies j = 1, 2
 front to rear; displacements, velocities and accelerations positive down, pitch positive nose down):
@@ -13,11 +13,11 @@ front to rear; displacements, velocities and accelerations positive down, pitch 
               Fy[i]                  (built with lateral outputs) lateral force of wheel i on the rail head (N,
                                      towards the outside of the curve): the quasi-static curving force
                                      Q_i a_nc / g, a_nc = V^2 track.curvature - g track.cant / track.rail_distance
-                                     (curvedrail.curving), constant over the run
+                                     (curvedrail.vehicle.curving), constant over the run
               car[k].a_carbody, car[k].a_pitch            carbody bounce (m/s2) and pitch (rad/s2) acceleration
               car[k].bogie[j].a, car[k].bogie[j].a_pitch  bogie bounce (m/s2) and pitch (rad/s2) acceleration
   parameters  car.*, bogie.*, wheelset.mass, wheel.radius, susp.*, contact.tread, gravity, speed, s_front,
-              roughness.*, solver.h_max  (see curvedrail.train_model.TRAIN_PARAMETERS)
+              roughness.*, solver.h_max  (see curvedrail.models.train_model.TRAIN_PARAMETERS)
               track.curvature, track.cant, track.rail_distance  (built with lateral outputs)
               coupling.substeps, rail_own.*  (built with substeps: the substep interface, and the
                                      rail's own-kernel table that replaces the C_rail_sub inputs)
@@ -37,11 +37,13 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 
-from curvedrail import _jit
+import curvedrail_fmi
+curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
+from curvedrail import kernels
 from curvedrail._validate import ParameterError
 from curvedrail.errors import CurvedRailError
-from curvedrail.track_model import own_compliance_lookup
-from curvedrail.train_model import (CURVING_PARAMETERS, TRAIN_PARAMETERS, TrainModel, curving_defaults, curving_forces,
+from curvedrail.models.packing import own_compliance_lookup
+from curvedrail.models.train_model import (CURVING_PARAMETERS, TRAIN_PARAMETERS, TrainModel, curving_defaults, curving_forces,
                                     train_defaults)
 from curvedrail_fmi import ModelSlave
 
@@ -120,7 +122,7 @@ class MetroTrain(ModelSlave):
         self._register_curving(bool(cfg.get("lateral", False)), cfg.get("curving", {}))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
         self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
-        _jit.kernels("_jit_vehicle")   # load the compiled contact kernel now (numba's start-up), not in a step
+        kernels.load("vehicle")   # load the compiled contact kernel now (numba's start-up), not in a step
 
     def _register_curving(self, lateral: bool, values: dict):
         """Built with lateral outputs: the parameters CURVING_PARAMETERS (defaults from the build
@@ -198,7 +200,7 @@ class MetroTrain(ModelSlave):
         """Parameters rail_own.M, rail_own.dt, rail_own.phase0[i], rail_own.C[p,l] (p <= M from the
         build config, l <= K): the rail FMU's own-kernel table (its calculated parameters own.*,
         copied once by the master). With rail_own.M > 0 the vehicle builds the substep model's
-        compliances C_rail_sub of every step from it (curvedrail.track_model.own_compliance_lookup) and
+        compliances C_rail_sub of every step from it (curvedrail.models.packing.own_compliance_lookup) and
         its C_rail_sub inputs are not used; with 0 (the default) they are."""
         self.M_own, self._own = M, {"M": 0, "dt": 0.0}
         if M <= 0:
@@ -277,9 +279,9 @@ class MetroTrain(ModelSlave):
     def _log_kernel(self, substep):
         if not self._kernel_logged and substep <= self.model.h_max * (1 + 1e-9):
             self._kernel_logged = True   # the kernel is loaded (compiled once per machine) by the first such step
-            kernel = _jit.kernels("_jit_vehicle")
+            kernel = kernels.load("vehicle")
             self.log_info("contact substeps against the rail's interface model: " + (
-                f"compiled kernel ({kernel.__file__})" if kernel is not None else f"numpy ({_jit.reason_unavailable})"))
+                f"compiled kernel ({kernel.__file__})" if kernel is not None else f"numpy ({kernels.reason_unavailable})"))
 
     def do_step(self, current_time, step_size):
         try:

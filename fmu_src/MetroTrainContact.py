@@ -1,6 +1,6 @@
 """pythonfmu entry script of the vehicle FMU in the contact-in-track form (no physics here).
 
-The train without contact (curvedrail.train_model.ForceDrivenTrain): the contact forces come in
+The train without contact (curvedrail.models.train_model.ForceDrivenTrain): the contact forces come in
 from the rail FMU CurvedRailTrackContact, which holds the Hertz contact and the roughness.
 
 Variables (wheels i = 1..N from the front, cars k = 1..n_cars, bogies j = 1, 2 front to rear;
@@ -23,8 +23,10 @@ from pathlib import Path
 from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
+import curvedrail_fmi
+curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
 from curvedrail._validate import ParameterError
-from curvedrail.train_model import TRAIN_PARAMETERS, ForceDrivenTrain, train_defaults
+from curvedrail.models.train_model import TRAIN_PARAMETERS, ForceDrivenTrain, train_defaults
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "MetroTrainContact.json"

@@ -1,6 +1,6 @@
 """pythonfmu entry script of the whole-car vehicle FMU on both rails (contact-in-track form; no physics here).
 
-The train on two rails without contact (curvedrail.vehicle2s.ForceDrivenTrain2s: bounce, pitch
+The train on two rails without contact (curvedrail.models.two_rail_train.ForceDrivenTrain2s: bounce, pitch
 and roll of carbodies, bogies and wheelsets, the load transfer of a curve with cant): the contact
 forces of each rail come in from one CurvedRailTrackContact instance per rail, which holds the
 Hertz contact and the roughness of its rail (docs/two-rails.md).
@@ -18,7 +18,7 @@ nose down, roll positive right side down):
               Fy_left[i], Fy_right[i] (built with lateral = true) the quasi-static curving force of
                           wheel i on each rail's head (N, outward): its static load times a_nc / a_n
   parameters  as MetroTrainContact, and wheelset.b0, susp.b_*, the heights and roll inertias,
-              curve.radius, curve.cant, curve.inner_side (curvedrail.vehicle2s.TWO_SIDED_PARAMETERS)
+              curve.radius, curve.cant, curve.inner_side (curvedrail.models.two_rail_train.TWO_SIDED_PARAMETERS)
 Status: an invalid parameter gives fmi2Fatal at fmi2ExitInitializationMode, a NaN/inf force
 fmi2Discard at fmi2DoStep (logged).
 """
@@ -28,9 +28,12 @@ from pathlib import Path
 from pythonfmu import Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
+import curvedrail_fmi
+curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
 from curvedrail._validate import ParameterError
-from curvedrail.train_model import TRAIN_PARAMETERS, train_defaults
-from curvedrail.vehicle2s import NDOF_CAR_2S, TWO_SIDED_PARAMETERS, ForceDrivenTrain2s, two_sided_defaults
+from curvedrail.models.train_model import TRAIN_PARAMETERS, train_defaults
+from curvedrail.vehicle.two_sided import NDOF_CAR_2S
+from curvedrail.models.two_rail_train import TWO_SIDED_PARAMETERS, ForceDrivenTrain2s, two_sided_defaults
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "MetroTrainTwoRails.json"

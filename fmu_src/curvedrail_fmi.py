@@ -20,6 +20,23 @@ from pythonfmu.enums import Fmi2Initial
 from pythonfmu.enums import Fmi2Status
 
 
+def join_package(script: str) -> None:
+    """Make this FMU's copy of the curvedrail package serve the modules that the FMUs already
+    loaded in this process lack. Every pythonfmu FMU in a host shares one interpreter, so the
+    first FMU's ``curvedrail`` is the one imported; and each FMU ships only the modules it needs
+    (railcosim.fmus.build.shipped_modules). Each loaded package's ``__path__`` therefore gets this
+    FMU's folder of it too; a package imported later finds all of them itself
+    (``pkgutil.extend_path`` in its ``__init__``). Call it first in an entry script."""
+    from pathlib import Path
+
+    root = Path(script).resolve().parent
+    for name, module in list(sys.modules.items()):
+        if (name == "curvedrail" or name.startswith("curvedrail.")) and isinstance(getattr(module, "__path__", None), list):
+            folder = str(root.joinpath(*name.split(".")))
+            if folder not in module.__path__ and os.path.isdir(folder):
+                module.__path__.append(folder)
+
+
 def escape(msg) -> str:
     """The C wrapper uses the message as a printf format: escape '%'."""
     return str(msg).replace("%", "%%")
@@ -307,7 +324,7 @@ class ModelSlave(Fmi2Slave):
                                    initial=Fmi2Initial.exact, description=desc, getter=getter, setter=setter))
 
     def register_spec(self, spec, store: dict):
-        """The parameter of a ParamSpec (curvedrail.train_model.ParamSpec: name, unit, description,
+        """The parameter of a ParamSpec (curvedrail.models.train_model.ParamSpec: name, unit, description,
         kind), its value in ``store``."""
         self.register_parameter(spec.name, store, spec.description, spec.kind, spec.unit)
 

@@ -32,7 +32,7 @@ def small_fmus(tmp_path_factory, **fmu) -> Path:
     (per set of ``[fmu]`` build options)."""
     key = tuple(sorted(fmu.items()))
     if key not in _built:
-        from railcosim.fmus import build_fmus
+        from railcosim.jobs.build_fmus import build_fmus
 
         out = tmp_path_factory.mktemp("small_fmus")
         with pytest.MonkeyPatch.context() as mp:

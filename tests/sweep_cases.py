@@ -30,7 +30,7 @@ pytest.importorskip("distributed")
 
 from curvedrail._validate import ParameterError  # noqa: E402
 from railcosim import cases  # noqa: E402
-from railcosim import sweep as sw  # noqa: E402
+from railcosim.jobs import sweep as sw  # noqa: E402
 
 STEP, DURATION = 5e-4, 0.25
 # speeds whose lattice step (spacing / (M V)) equals STEP: M = 100 and 90 steps per 0.625 m bay
@@ -50,7 +50,7 @@ def _case():
 
 def _same_results(a, b) -> bool:
     """Whether two run folders hold the same result columns, bit for bit."""
-    from railcosim.results import read_results
+    from railcosim.output.results import read_results
     ra, rb = read_results(a), read_results(b)
     return list(ra) == list(rb) and all(np.array_equal(ra[k], rb[k]) for k in ra)
 
@@ -148,7 +148,7 @@ def test_one_and_two_workers_give_identical_results(runs):
 
 _SINGLE_RUN = """
 import json, sys
-from railcosim.simulate import run_simulation
+from railcosim.jobs.simulate import run_simulation
 case = json.loads(sys.argv[1])
 run_simulation(case, sys.argv[2], step=float(sys.argv[3]), duration=float(sys.argv[4]), progress=False)
 """
@@ -179,9 +179,9 @@ def test_speed_points_reproduce_single_runs(runs, tmp_path):
 
 
 def test_tables_are_the_ones_the_rail_core_looks_up(runs, monkeypatch):
-    from curvedrail.track_model import TrackUnderTrain
+    from curvedrail.models.track_model import TrackUnderTrain
     from curvedrail.vehicle import VehicleModel
-    from railcosim import build
+    from railcosim.fmus import build
 
     cache = runs["base"] / "cache1"
     monkeypatch.setenv("CURVEDRAIL_CACHE", str(cache))
@@ -212,7 +212,7 @@ def test_rerun_skips_points_already_done(runs):
 
 _POINT_RUN = """
 import json, sys
-from railcosim import sweep as sw
+from railcosim.jobs import sweep as sw
 rec = sw.run_point(json.loads(sys.argv[1]))
 print(rec["status"], rec["error"])
 """

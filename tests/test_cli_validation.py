@@ -65,7 +65,7 @@ def _stop(name):
 
 @pytest.fixture(scope="module", autouse=True)
 def heavy_steps_replaced():
-    from railcosim import fmus, moving_finite_job, moving_job, receptance, simulate, sweep
+    from railcosim.jobs import build_fmus, moving_finite_job, moving_job, receptance, simulate, sweep
 
     real_compute = receptance.compute
 
@@ -79,17 +79,17 @@ def heavy_steps_replaced():
         mp.delenv("CURVEDRAIL_TRACEBACK", raising=False)
         mp.setattr(receptance, "compute", compute)
         mp.setattr(receptance, "plot_receptance", lambda path, *a, **k: Path(path))
-        mp.setattr(fmus, "build_fmus", _stop("build-fmus"))
+        mp.setattr(build_fmus, "build_fmus", _stop("build-fmus"))
         mp.setattr(simulate, "ensure_fmus", _stop("simulate"))
         mp.setattr(moving_job, "moving_load_response", _stop("moving-load"))
         mp.setattr(moving_finite_job, "moving_load_response", _stop("moving-load"))
         mp.setattr(sweep, "_run_on_dask", _stop("sweep"))
         try:
-            from railcosim import contact_form
+            from railcosim.jobs import contact_form
             mp.setattr(contact_form, "ensure_contact_fmus", _stop("simulate"))
         except (ImportError, AttributeError):
             pass
-        from railcosim import two_rails
+        from railcosim.jobs import two_rails
         mp.setattr(two_rails, "ensure_fmus", _stop("simulate"))
         yield
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from curvedrail._validate import ParameterError
-from curvedrail.contact import (HertzContact, contact_constant, hertz_compression, hertz_force,
+from curvedrail.vehicle.contact import (HertzContact, contact_constant, hertz_compression, hertz_force,
                                 hertz_stiffness)
 
 R_W = 0.42  # m, 840 mm wheel

@@ -1,7 +1,7 @@
 """The contact-in-track coupling form (issue 15): CurvedRailTrackContact + MetroTrainContact.
 
 References, independent of the contact form's code:
-* the monolithic solver (curvedrail.monolithic: vehicle with its own implicit Hertz contact and
+* the monolithic solver (curvedrail.models.monolithic: vehicle with its own implicit Hertz contact and
   the rail integrated together, no FMI, no master) on the same Green's function table, vehicle and
   roughness profile: the yardstick of every coupling error below (rms of the difference of the
   end-of-step contact forces, all wheels, in % of the rms dynamic force, as bench/bench_coupling.py);
@@ -21,15 +21,16 @@ import pytest
 pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
 
-from curvedrail import train_model as tm  # noqa: E402
-from curvedrail.contact_track import ContactTrack  # noqa: E402
-from curvedrail.monolithic import MonolithicSolver  # noqa: E402
-from curvedrail.track_model import TrackUnderTrain  # noqa: E402
+from curvedrail.models import train_model as tm  # noqa: E402
+from curvedrail.models.contact_track import ContactTrack  # noqa: E402
+from curvedrail.models.monolithic import MonolithicSolver  # noqa: E402
+from curvedrail.models.track_model import TrackUnderTrain  # noqa: E402
 from curvedrail.vehicle import VehicleModel  # noqa: E402
-from railcosim import build, cases, ssp  # noqa: E402
-from railcosim.contact_form import master_for  # noqa: E402
+from railcosim.fmus import build, ssp
+from railcosim import cases  # noqa: E402
+from railcosim.jobs.contact_form import master_for  # noqa: E402
 from railcosim.fmi import Slave  # noqa: E402
-from railcosim.master import Recorder  # noqa: E402
+from railcosim.coupling.master import Recorder  # noqa: E402
 from railcosim.cases import default_duration  # noqa: E402
 
 from libcosim_host import run_ssp  # noqa: E402
@@ -263,13 +264,13 @@ def test_bad_input_is_discarded_and_a_bad_parameter_is_fatal(fmus):
 
 
 def test_compiled_contact_solve_equals_the_numpy_code(reference):
-    """The contact solve through the numba kernel (curvedrail._jit_contact) against the numpy
+    """The contact solve through the numba kernel (curvedrail.kernels.contact) against the numpy
     code it was written from (the same iteration and arithmetic): forces equal to 1e-12 of the
     static load over 500 steps of the rough-rail run, with the kernel shown to be loaded."""
-    from curvedrail import _jit
+    from curvedrail import kernels
 
-    if _jit.kernels("_jit_contact") is None:
-        pytest.fail(f"the compiled contact kernel is not available: {_jit.reason_unavailable}")
+    if kernels.load("contact") is None:
+        pytest.fail(f"the compiled contact kernel is not available: {kernels.reason_unavailable}")
     case = reference["case"]
     model, params, _, rough = _parts(case)
     z = reference["z"]

@@ -1,7 +1,7 @@
 """Verification of the co-simulation coupling (issue 6): master + rail FMU + vehicle FMU.
 
 References, independent of the master and the FMUs:
-* the monolithic solver (curvedrail.monolithic: vehicle and rail integrated in one process,
+* the monolithic solver (curvedrail.models.monolithic: vehicle and rail integrated in one process,
   contact implicit per step, no FMI, no master) on the same Green's function table, the same
   vehicle and the same roughness profile;
 * for the failure test, the time at which the front wheel reaches an obstacle in the roughness
@@ -21,14 +21,15 @@ import pytest
 pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
 
-from curvedrail import roughness as rg  # noqa: E402
-from curvedrail import train_model as tm  # noqa: E402
-from curvedrail.monolithic import MonolithicSolver  # noqa: E402
-from curvedrail.track_model import TrackUnderTrain  # noqa: E402
+from curvedrail.vehicle import roughness as rg  # noqa: E402
+from curvedrail.models import train_model as tm  # noqa: E402
+from curvedrail.models.monolithic import MonolithicSolver  # noqa: E402
+from curvedrail.models.track_model import TrackUnderTrain  # noqa: E402
 from curvedrail.vehicle import VehicleModel, metro_car  # noqa: E402
-from railcosim import build, cases  # noqa: E402
-from railcosim.results import read_results  # noqa: E402
-from railcosim.simulate import run_simulation  # noqa: E402
+from railcosim.fmus import build
+from railcosim import cases  # noqa: E402
+from railcosim.output.results import read_results  # noqa: E402
+from railcosim.jobs.simulate import run_simulation  # noqa: E402
 
 V = 50.0 / 3.6
 
@@ -148,7 +149,7 @@ def test_substeps_need_gauss_seidel_with_the_interface_model(tmp_path):
 
 @pytest.mark.parametrize("K, bound", [(0, 3e-4), (5, 1e-9)])
 def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bound):
-    # The pipelined algorithm (railcosim.pipelined; the default, checked against the monolithic
+    # The pipelined algorithm (railcosim.coupling.pipelined; the default, checked against the monolithic
     # solver above) against sequential Gauss-Seidel with the interface model on the same case.
     # K = 0 (one internal step per communication step, the two-step model): they differ only
     # by the other wheels' lag-0 and lag-1 kernels acting on their force of the step before
@@ -187,11 +188,11 @@ def test_pipelined_coupling_against_gauss_seidel_and_in_process(tmp_path, K, bou
 
 def test_own_kernel_table_gives_the_compliances_sent_every_step(tmp_path, monkeypatch):
     # The pipelined master copies the rail's own-kernel table (own.*) to the vehicle once, and
-    # the vehicle builds C_sub of every step from it (track_model.own_compliance_lookup). Reference:
+    # the vehicle builds C_sub of every step from it (packing.own_compliance_lookup). Reference:
     # the same run with C_sub_next read from the rail and sent to the vehicle every step (what
     # the master does when either FMU lacks the table): the lookup gives the same numbers, so
     # the results are identical, and the rail's own.* are as the engine's table says.
-    from railcosim import simulate
+    from railcosim.jobs import simulate
 
     case = _case(roughness={"type": "iso3095", "seed": 1}, dt=1e-4, duration=0.05)
     case["simulation"]["substeps"] = 8
@@ -266,8 +267,8 @@ def test_rail_in_a_worker_process_reports_its_failures(tmp_path):
     # status, the FMU's own message), the worker lives on for the next calls, and a worker that
     # dies is reported as a failure of its FMU instead of hanging the master.
     from railcosim.fmi import FMUError
-    from railcosim.remote import RemoteSlave
-    from railcosim.simulate import ensure_fmus
+    from railcosim.fmi.remote import RemoteSlave
+    from railcosim.jobs.simulate import ensure_fmus
 
     case = _case(dt=1e-4, duration=0.01)
     paths = ensure_fmus(case, tmp_path / "fmus")
@@ -313,7 +314,7 @@ def test_grouped_reads_give_the_results_of_one_read_per_connection(tmp_path, mon
 
 def test_failure_mid_run_leaves_readable_partial_result(tmp_path):
     # Injected failure: the vehicle's roughness file (a valid file: finite values; a NaN is
-    # rejected at initialisation, see curvedrail.roughness.RoughnessProfile) holds an impossible
+    # rejected at initialisation, see curvedrail.vehicle.roughness.RoughnessProfile) holds an impossible
     # obstacle, a 1 km high wall 5 mm long at s = -10.005..-9.985 m. In the communication step
     # in which the front wheel (s = -10.3 m + V t) reaches it, the vehicle's contact Newton
     # iteration cannot converge: the vehicle FMU's do_step returns fmi2Discard with a message.
@@ -377,7 +378,7 @@ def test_two_car_passby_one_signature_per_car(tmp_path):
     # Two trailer cars on the smooth rail pass the observation point (x = 0.3125 m): front
     # wheel 2 m before it to the last wheel 2 m past it, communication step 5e-4 s, the
     # default coupling. References independent of the FMUs and the master:
-    # * the frequency-domain moving-load solver (curvedrail.moving: Floquet receptances, exact
+    # * the frequency-domain moving-load solver (curvedrail.track.moving: Floquet receptances, exact
     #   integral over the load position, no Green's function table, no time stepping) for the
     #   eight static wheel loads: the displacement at the point within 1.5 % of its peak at every
     #   sample (measured 0.48 %; left out of the reference: the dynamic part of the contact
@@ -391,7 +392,7 @@ def test_two_car_passby_one_signature_per_car(tmp_path):
     # Note: a bogie's peak is not at its centre's passage: on this soft track its two wheels 2.2 m
     # apart give a double hump; the reference has the front bogie's maximum with the bogie
     # centre 0.64 m past the point, as the co-simulation.
-    from curvedrail.moving import moving_load_response
+    from curvedrail.track.moving import moving_load_response
 
     L = metro_car("T").car_length_m
     x_obs = 0.3125

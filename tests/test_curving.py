@@ -1,5 +1,5 @@
-"""Quasi-static curving (curvedrail.curving) and the case keys that feed the rail FMU's lateral
-forces (railcosim.build.curving_forces, [track] cant_m, rail_distance_m, [fmu] lateral).
+"""Quasi-static curving (curvedrail.vehicle.curving) and the case keys that feed the rail FMU's lateral
+forces (railcosim.fmus.build.curving_forces, [track] cant_m, rail_distance_m, [fmu] lateral).
 
 References: EN 13803's practical form of the cant deficiency for standard gauge, h_d = 11.8 V²/R − h_t
 (V in km/h, R in m, h in mm; 11.8 is 1500 / (3.6² 9.81) = 11.797 rounded, so it agrees to 3e-4);
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from curvedrail import ParameterError
-from curvedrail.curving import cant_deficiency, non_compensated_acceleration, quasi_static_lateral_forces
+from curvedrail.vehicle.curving import cant_deficiency, non_compensated_acceleration, quasi_static_lateral_forces
 
 
 @pytest.mark.parametrize("V_kmh,R,h_mm", [(50.0, 400.0, 0.0), (80.0, 600.0, 60.0), (120.0, 1200.0, 150.0),
@@ -43,7 +43,8 @@ def test_bad_curving_input_is_named():
 
 
 def test_case_keys_of_the_lateral_build():
-    from railcosim import build, cases
+    from railcosim.fmus import build
+    from railcosim import cases
 
     case = cases.load_case("metro_r400")
     case["track"]["cant_m"] = 0.05

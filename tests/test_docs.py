@@ -175,7 +175,7 @@ def force_fmus(tmp_path_factory):
 def contact_fmus(tmp_path_factory):
     pytest.importorskip("pythonfmu")
     from fmu_builds import small_case
-    from railcosim import build
+    from railcosim.fmus import build
 
     out = tmp_path_factory.mktemp("docs_contact_fmus")
     with pytest.MonkeyPatch.context() as mp:
@@ -231,7 +231,8 @@ def test_contact_form_table_lists_every_variable(contact_fmus):
 def test_two_rail_vehicle_fmu_table_lists_every_variable(tmp_path_factory, lateral):
     pytest.importorskip("pythonfmu")
     from fmu_builds import small_case
-    from railcosim import build, two_rails
+    from railcosim.fmus import build
+    from railcosim.jobs import two_rails
 
     case = small_case()
     case["track"]["rails"] = 2

@@ -1,11 +1,11 @@
 """Fidelity of the rail FMU's engine against the exact moving-load solution (issue 16).
 
-Engine: curvedrail.track_model.TrackUnderTrain (what CurvedRailTrack.fmu steps): the Green's
+Engine: curvedrail.models.track_model.TrackUnderTrain (what CurvedRailTrack.fmu steps): the Green's
 kernels under the wheels and the observer at the accelerometer, driven with constant forces equal
 to static wheel loads, on the metro track at the FMU's defaults (R = 400 m, 50 km/h, dt = 1e-4 s,
 tol = 1e-3, rail loss factor 0.02 at 1 kHz, kernels at 16 positions per bay and every lattice
 position within 4.8 ms of the support, observation kernels d/32 apart with their kinks).
-Reference: curvedrail.moving.moving_load_response, a different method (Floquet cell sum in closed
+Reference: curvedrail.track.moving.moving_load_response, a different method (Floquet cell sum in closed
 form, inverse FFT at a fixed receiver; no lattice, no kernels, no interpolation). Its displacement
 is sampled at the engine's output times and passed through the same second difference that
 defines obs.a (u_n - 2 u_{n-1} + u_{n-2})/dt^2: the comparison is of the displacement samples,
@@ -28,8 +28,8 @@ minutes); bands narrower than the window's frequency resolution are undefined an
 import numpy as np
 import pytest
 
-from curvedrail.moving import moving_load_response
-from curvedrail.track_model import TrackUnderTrain, rail_defaults
+from curvedrail.track.moving import moving_load_response
+from curvedrail.models.track_model import TrackUnderTrain, rail_defaults
 
 V = 50.0 / 3.6
 X_OBS = 0.3125                     # mid-span, as the metro case
@@ -40,7 +40,7 @@ F_TAIL = 2e5
 
 
 def _bands(x, dt):
-    from railcosim.spectra import band_levels, third_octave_bands
+    from railcosim.output.spectra import band_levels, third_octave_bands
 
     return band_levels(x, 1.0 / dt, third_octave_bands(1.0, 2500.0))
 
@@ -152,9 +152,9 @@ def test_free_rail_shear_waves_are_the_periodic_track_s_asymptote():
     # 1/(1 - V²/c²) (the waves' Doppler factor, 5e-5 here), to 1e-6.
     import dataclasses
 
-    from curvedrail.moving import free_rail_moving_load_spectrum, moving_load_spectrum
-    from curvedrail.periodic import PeriodicTrack
-    from curvedrail.track_model import track_from_parameters
+    from curvedrail.track.moving import free_rail_moving_load_spectrum, moving_load_spectrum
+    from curvedrail.track.periodic import PeriodicTrack
+    from curvedrail.models.track_model import track_from_parameters
 
     track = track_from_parameters(rail_defaults(1))
     scatter = []
@@ -184,7 +184,7 @@ def test_displacement_under_a_moving_wheel_within_0p2_percent_of_static():
     # the memory truncation alone is -0.09 %); measured 0.008 % (0.08 % before the kernels' shear
     # tail: the quadrature up to Nyquist then left out half of the shear kink's share).
     from curvedrail.greens import ExpTailConvolution, greens_table
-    from curvedrail.track_model import track_from_parameters
+    from curvedrail.models.track_model import track_from_parameters
 
     track = track_from_parameters(rail_defaults(1))
     tab = greens_table(track, V, [0.0], 1e-4, 1e-4, 0.3, 16)
@@ -208,7 +208,7 @@ def test_displacement_under_a_moving_wheel_within_0p2_percent_of_static():
 
 
 def test_the_demo_plots_reference_is_the_exact_solution_on_the_run_s_grid(one_car):
-    # railcosim.exact gives the spectrum plot's second curve: the exact solution for the case's
+    # railcosim.output.exact gives the spectrum plot's second curve: the exact solution for the case's
     # train with constant static loads, on the record's times (its own window, started on the
     # record's grid through moving_load_response's s0), through obs.a's second difference.
     # References: (1) the engine the rail FMU steps (one_car: the metro car's 4 wheels), obs.u
@@ -217,8 +217,8 @@ def test_the_demo_plots_reference_is_the_exact_solution_on_the_run_s_grid(one_ca
     # same Floquet sum with another window start, so equal to the truncation of the spectra
     # (1e-6 of the peak asserted, measured 3e-9; the engine 2.1e-3), and its bands within 0.01 dB.
     from railcosim import cases
-    from railcosim.build import rail_parameters_from_case
-    from railcosim.exact import constant_load_response
+    from railcosim.fmus.build import rail_parameters_from_case
+    from railcosim.output.exact import constant_load_response
     from curvedrail.vehicle import VehicleModel
 
     case = cases.load_case("metro_r400")
@@ -283,7 +283,7 @@ def test_spread_kink_is_the_patch_average_of_the_kink():
     assert abs(spread_abs(np.array([0.0]), b)[0] - 4 * b / (3 * np.pi)) < 1e-15
     assert np.array_equal(spread_abs(y, 0.0), np.abs(y))
     try:
-        from curvedrail._jit_rail import spread_abs as compiled
+        from curvedrail.kernels.rail import spread_abs as compiled
     except ImportError:
         return
     assert max(abs(compiled(yy, b) - x) for yy, x in zip(y, spread_abs(y, b))) < 1e-15
@@ -315,7 +315,7 @@ def test_the_rail_fmu_over_the_metro_pass_by_with_static_loads(tmp_path):
     # Issue 16's check on the artefact itself: CurvedRailTrack.fmu of the metro case as
     # `curvedrail demo` builds it (24 wheels, substep interface K = 8, Green's functions shipped),
     # through fmpy, driven with constant forces equal to the static wheel loads over the whole
-    # pass-by, against the exact solution for the same train (railcosim.exact: the periodic-track
+    # pass-by, against the exact solution for the same train (railcosim.output.exact: the periodic-track
     # solution to 10 kHz, the free rail's shear waves above; another method, no lattice, no
     # kernels). Over the issue's window (front wheel 10 m before to last wheel 10 m after the
     # accelerometer): obs.u within 0.5 % of its peak, obs.v within 1 % of its peak (the sample
@@ -324,9 +324,11 @@ def test_the_rail_fmu_over_the_metro_pass_by_with_static_loads(tmp_path):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from railcosim import build, cases
-    from railcosim.exact import constant_load_response
-    from railcosim.spectra import band_levels, third_octave_bands
+    from railcosim.fmus import build
+
+    from railcosim import cases
+    from railcosim.output.exact import constant_load_response
+    from railcosim.output.spectra import band_levels, third_octave_bands
     from curvedrail.vehicle import VehicleModel
 
     case = cases.load_case("metro_r400")

@@ -1,4 +1,4 @@
-"""Verification of curvedrail.field (field matrix, transfer matrices, support matrix) and of the
+"""Verification of curvedrail.track.field (field matrix, transfer matrices, support matrix) and of the
 parameter objects (validation, support models).
 
 References: hand-written matrices of docs/physics.md (tests/references.py), the Hamiltonian
@@ -16,7 +16,7 @@ import references as ref
 from curvedrail import (CHN60, DirectFixation, DoubleLayer, Hysteretic, Kelvin, ParameterError,
                         PeriodicTrack, Track, Zener, ballasted_double_layer,
                         metro_direct_fixation)
-from curvedrail import field
+from curvedrail.track import field
 
 OMEGAS = 2 * np.pi * np.array([0.0, 1.0, 250.0, 3000.0])
 KAPPAS = [0.0, 1 / 400.0, -1 / 10.0]
@@ -277,7 +277,7 @@ def test_rail_damping_is_kelvin_voigt_with_the_given_loss_factor():
     # (causal: a polynomial in i w). Compared entry by entry with the undamped matrix scaled by hand;
     # tolerance 1e-13 (a few roundings of the same products).
     import dataclasses
-    from curvedrail.field import field_matrix, LAYOUT8
+    from curvedrail.track.field import field_matrix, LAYOUT8
 
     eta, f_ref = 0.02, 1000.0
     damped = dataclasses.replace(CHN60, loss_factor=eta, loss_frequency=f_ref)

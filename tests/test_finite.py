@@ -1,4 +1,4 @@
-"""Verification of curvedrail.finite (dynamic-stiffness finite beams, Wittrick-Williams).
+"""Verification of curvedrail.track.finite (dynamic-stiffness finite beams, Wittrick-Williams).
 
 References: the fork-supported span's sine-mode 3x3 eigenproblem per n (docs/physics.md, with the
 warping-inertia mass term derived in tests/references.py), Culver's (1967) closed form in its

@@ -61,8 +61,10 @@ _COSIM = textwrap.dedent("""
         f.terminate()
         f.freeInstance()
     import curvedrail, numpy
+    from curvedrail import kernels
     print("ROWS:" + json.dumps(rows))
     print("FROM:" + json.dumps([curvedrail.__file__, numpy.__version__]))
+    print("KERNELS:" + json.dumps({k: m is not None for k, m in kernels._loaded.items()}))
 """)
 N_STEPS = 40
 
@@ -78,6 +80,28 @@ def test_each_fmu_carries_its_requirements(tmp_path_factory):
         lines = [ln for ln in _requirements(fmus / name).splitlines() if ln and not ln.startswith("#")]
         assert [ln.split(">")[0] for ln in lines] == ["numpy", "scipy", "numba"], lines
         assert all(">=" in ln and ",<" in ln for ln in lines), lines          # pinned ranges
+
+
+def test_each_fmu_ships_the_modules_of_its_roles_only(tmp_path_factory):
+    # An FMU ships the curvedrail modules its entry script imports (railcosim.fmus.build.shipped_modules,
+    # found in the source). Reference, stated here apart from that function: the packages' roles
+    # (docs/fmus.md): the vehicle FMU carries no beam, Green's function or rail-model module, the
+    # rail FMU no vehicle module; both carry the shared ones. That what is shipped suffices is the
+    # fresh-environment test below (curvedrail is not installed there).
+    fmus = small_fmus(tmp_path_factory)
+
+    def shipped(name):
+        with zipfile.ZipFile(fmus / name) as z:
+            return {n[len("resources/curvedrail/"):] for n in z.namelist()
+                    if n.startswith("resources/curvedrail/") and n.endswith(".py")}
+    rail, vehicle = shipped("CurvedRailTrack.fmu"), shipped("MetroTrain.fmu")
+    shared = {"__init__.py", "errors.py", "_validate.py", "params.py", "models/packing.py", "kernels/__init__.py"}
+    assert shared <= rail and shared <= vehicle
+    assert {"greens/engines.py", "track/periodic.py", "models/track_model.py", "kernels/rail.py"} <= rail
+    assert {"vehicle/integrators.py", "models/train_model.py", "kernels/vehicle.py"} <= vehicle
+    assert not {n for n in rail if n.startswith("vehicle/")} | {"models/train_model.py"} & rail
+    assert not {n for n in vehicle if n.startswith(("track/", "greens/"))} | {"models/track_model.py"} & vehicle
+    assert "track/moving.py" not in rail and "models/monolithic.py" not in rail | vehicle   # references only
 
 
 def test_fmus_run_with_plain_fmpy_in_a_fresh_environment(tmp_path_factory, tmp_path):
@@ -109,6 +133,9 @@ def test_fmus_run_with_plain_fmpy_in_a_fresh_environment(tmp_path_factory, tmp_p
     rows = np.array(json.loads(out.split("ROWS:")[1].splitlines()[0]))
     where, numpy_version = json.loads(out.split("FROM:")[1].splitlines()[0])
     assert str(fmus) not in where and "site-packages" not in where      # the copy inside the extracted FMU
+    # each FMU ships only its modules, the first FMU's package is the one imported: the vehicle's
+    # compiled kernel comes from its own copy (curvedrail_fmi.join_package), not the numpy fallback
+    assert json.loads(out.split("KERNELS:")[1].splitlines()[0]) == {"rail": True, "vehicle": True}
     print(f"fresh environment: numpy {numpy_version}, curvedrail from {where}")
     # the same run in this project's environment
     here = subprocess.run([sys.executable, "-c", _COSIM, str(fmus), str(N_STEPS)], capture_output=True, text=True,
@@ -124,8 +151,8 @@ def test_fmus_run_with_plain_fmpy_in_a_fresh_environment(tmp_path_factory, tmp_p
 @pytest.mark.parametrize("master_variables", [True, False])
 def test_variable_counts_of_the_builds(tmp_path_factory, master_variables):
     from railcosim import cases
-    from railcosim.build import master_variables_of, substeps_of
-    from railcosim.fmus import build_fmus  # noqa: F401  (the same path as build-fmus)
+    from railcosim.fmus.build import master_variables_of, substeps_of
+    from railcosim.jobs.build_fmus import build_fmus  # noqa: F401  (the same path as build-fmus)
 
     case = cases.load_case("metro_r400")             # the shipped case: substeps = 8, 24 wheels
     case.setdefault("fmu", {})["master_variables"] = master_variables

@@ -1,6 +1,6 @@
 """Verification of curvedrail.greens (moving Green's functions and the convolution engine).
 
-References: the frequency-domain moving-load solution of curvedrail.moving (a different method:
+References: the frequency-domain moving-load solution of curvedrail.track.moving (a different method:
 Floquet cell sum in closed form + inverse FFT at a fixed receiver, no lattice, no kernels), for
 constant and harmonic wheel forces, one and two wheels; the static influence line of the
 receptance core (sleeper-passing modulation at low speed); exact save/restore and cache identity.
@@ -16,7 +16,7 @@ import pytest
 
 from curvedrail import Hysteretic, DirectFixation, ParameterError, PeriodicTrack, Track, CHN60, metro_direct_fixation
 from curvedrail.greens import Convolution, compute_greens, greens_table, table_key
-from curvedrail.moving import moving_load_response, moving_load_spectrum
+from curvedrail.track.moving import moving_load_response, moving_load_spectrum
 
 TRACK = metro_direct_fixation(400.0)
 D = TRACK.spacing

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from curvedrail.greens import ExpTailConvolution, compute_greens
-from curvedrail.lateral import Track3D, metro_3d
-from curvedrail.moving import moving_load_response
-from curvedrail.track_model import rail_defaults, track_from_parameters
+from curvedrail.track.lateral import Track3D, metro_3d
+from curvedrail.track.moving import moving_load_response
+from curvedrail.models.track_model import rail_defaults, track_from_parameters
 
 V = 50.0 / 3.6
 TRACK = track_from_parameters(rail_defaults(1))          # the rail FMU's metro track (loss factor 0.02)

@@ -161,7 +161,7 @@ def test_plain_fmpy_hosts_exit_normally(tmp_path_factory):
 
 def test_libcosim_hosts_exit_normally(tmp_path_factory):
     pytest.importorskip("libcosimpy")
-    from railcosim import ssp
+    from railcosim.fmus import ssp
 
     fmus = small_fmus(tmp_path_factory)
     results = _run_hosts([sys.executable, "-c", _LIBCOSIM_HOST, str(fmus / ssp.ARCHIVE), str(int(5e-4 * 1e9)),

@@ -1,4 +1,4 @@
-"""Verification of the rail with both planes (curvedrail.field3d, curvedrail.periodic3d).
+"""Verification of the rail with both planes (curvedrail.track.field3d, curvedrail.track.periodic3d).
 
 References (docs/physics-lateral.md "Verification"): the hand-written straight Timoshenko and bar
 matrices; the existing out-of-plane PeriodicTrack (the 3D model with the section heights set to 0
@@ -22,11 +22,11 @@ import scipy.sparse.linalg
 
 import references as ref
 from curvedrail import CHN60, DirectFixation, Kelvin, ParameterError, PeriodicTrack, Track
-from curvedrail.field3d import (LAYOUT12, LAYOUT14, field_matrix3d, layout3d_for, load_jump3d, point_matrix,
+from curvedrail.track.field3d import (LAYOUT12, LAYOUT14, field_matrix3d, layout3d_for, load_jump3d, point_matrix,
                                 response_row, state_scale3d, support_stiffness)
-from curvedrail.lateral import (LateralSection, LateralSupport, Track3D, ballasted_3d,
+from curvedrail.track.lateral import (LateralSection, LateralSupport, Track3D, ballasted_3d,
                                 metro_3d)
-from curvedrail.periodic3d import PeriodicTrack3D, support_stiffness_of
+from curvedrail.track.periodic3d import PeriodicTrack3D, support_stiffness_of
 
 SEC = LateralSection()
 
@@ -85,7 +85,7 @@ def test_trace_zero_hamiltonian_and_straight_split(rail):
 # --------------------------------------------------------------------------------------------
 def test_heights_zero_reproduce_the_out_of_plane_periodic_track():
     # Same track, heights 0: the in-plane block decouples and the out-of-plane receptances must be
-    # those of curvedrail.periodic.PeriodicTrack to round-off. Round-off bound as in
+    # those of curvedrail.track.periodic.PeriodicTrack to round-off. Round-off bound as in
     # test_periodic.test_reciprocity: eps x cond(amplitude system) (<= 3e2 here) x cond(Bloch
     # eigenvectors). The last grows near the vertical shear cut-on (~5 kHz), where a wave pair
     # (lambda, 1/lambda) merges: observed <= 1e-9 below 2 kHz and 1.6e-7 at 4.8 kHz, entries scaled
@@ -320,14 +320,14 @@ def test_periodic_against_a_long_finite_track():
 
 
 def test_the_finite_3d_track_against_the_periodic_one():
-    # curvedrail.finite3d.FiniteTrack3D (element dynamic stiffness, assembly, a sparse solve)
+    # curvedrail.track.finite3d.FiniteTrack3D (element dynamic stiffness, assembly, a sparse solve)
     # over 250 m of the damped metro variant of the test above, fasteners every bay, free ends,
     # against PeriodicTrack3D (Bloch waves): point and transfer (0.4 m) receptances for a load on a
     # support and 0.2 m into the bay, four load/response pairs, 30 Hz–2.5 kHz. Two methods,
     # exact for the same field; the end reflections are below 1e-10 with this damping, the
     # elements' round-off grows with frequency: observed ≤ 2.4e-8 of the largest (at 2.5 kHz);
     # asserted 1e-7.
-    from curvedrail.finite3d import FiniteTrack3D
+    from curvedrail.track.finite3d import FiniteTrack3D
     base = metro_3d(400.0)
     t3 = base.with_(track=base.track.with_(rail=replace(CHN60, loss_factor=0.1)),
                     support=replace(base.support, longitudinal=Kelvin(20e6, 0.5e6, "longitudinal")))
@@ -349,7 +349,7 @@ def test_the_finite_3d_fork_span_bends_laterally_as_a_timoshenko_beam():
     # deflection under a unit force is the simply supported Timoshenko beam's,
     # L³/(48 E I_lat) + L/(4 k_y G A) (closed form), within 1e-6 (the quasi-static inertia at
     # 1 mHz is 1e-12 of it; the rest is round-off). The fixed ends: no lateral displacement there.
-    from curvedrail.finite3d import FiniteTrack3D
+    from curvedrail.track.finite3d import FiniteTrack3D
     rail = replace(CHN60, loss_factor=0.0)
     t3 = Track3D(Track(rail, DirectFixation(Kelvin(1e6, 0.0)), spacing=0.625, radius=math.inf),
                  LateralSection().uncoupled())
@@ -482,7 +482,7 @@ def test_case_keys_and_the_receptance_job(tmp_path):
     # The case keys reach the model (one changed value each) and the receptance job's lateral
     # pair equals the solver called directly (same numbers: 0 difference).
     from railcosim import cases
-    from railcosim.receptance import run_receptance
+    from railcosim.jobs.receptance import run_receptance
 
     case = cases.load_case("metro_r400")
     case["track"]["support"].update(lateral_k_N_per_m=12e6, longitudinal_k_N_per_m=25e6, lateral_c_Ns_per_m=0.04e6)
@@ -500,13 +500,13 @@ def test_case_keys_and_the_receptance_job(tmp_path):
 
 def test_the_receptance_job_on_a_finite_beam_in_both_planes(tmp_path):
     # A finite case ([track] kind = 'finite', 40 m of the metro track, fork ends) with a lateral
-    # pair runs curvedrail.finite3d through the job. Reference: the periodic track of the same
+    # pair runs curvedrail.track.finite3d through the job. Reference: the periodic track of the same
     # rail and fasteners (PeriodicTrack3D), load and response mid-bay at mid-length, 20 m from
     # the ends: at 5–60 Hz the lateral point receptance within 1e-3 (what is left of the ends'
     # reflections there: the lateral waves decay over some metres on these fasteners; observed
     # 1.2e-4).
     from railcosim import cases
-    from railcosim.receptance import run_receptance
+    from railcosim.jobs.receptance import run_receptance
 
     periodic = cases.load_case("metro_r400")
     case = {"name": "finite_3d", "track": {**periodic["track"], "kind": "finite", "length_m": 40.0,

@@ -10,16 +10,47 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _graph(folder: Path) -> dict:
-    mods = {p.stem for p in folder.glob("*.py")}
-    g = collections.defaultdict(set)
-    for p in folder.glob("*.py"):
+def _module_of(folder: Path, path: Path) -> str:
+    """Dotted name of ``path`` inside the package ``folder`` ('' for its __init__)."""
+    parts = list(path.relative_to(folder).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _resolve(folder: Path, dotted: str) -> Path | None:
+    base = folder.joinpath(*dotted.split(".")) if dotted else folder
+    for f in (base.with_suffix(".py"), base / "__init__.py"):
+        if f.is_file():
+            return f
+    return None
+
+
+def _relative_imports(folder: Path):
+    """(importing module, imported module, line) for every relative import below ``folder``;
+    'from . import x' names module x when x is one, else the package."""
+    for p in sorted(folder.rglob("*.py")):
+        here = _module_of(folder, p)
+        package = here if p.name == "__init__.py" else here.rpartition(".")[0]
         for node in ast.walk(ast.parse(p.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level == 1:
-                if node.module:
-                    g[p.stem].add(node.module.split(".")[0])
-                else:
-                    g[p.stem].update(a.name for a in node.names if a.name in mods)
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = package.split(".") if package else []
+                base = base[:len(base) - (node.level - 1)] if node.level > 1 else base
+                target = ".".join(base + (node.module.split(".") if node.module else []))
+                subs = [f"{target}.{a.name}".lstrip(".") for a in node.names]
+                mods = [s for s in subs if _resolve(folder, s) is not None]
+                for m in mods or [target]:
+                    yield here, m, f"{p.relative_to(folder)}:{node.lineno}"
+
+
+def _graph(folder: Path) -> dict:
+    """Module -> the modules it imports (relative imports; a package's __init__ is its module)."""
+    g = collections.defaultdict(set)
+    for here, target, _ in _relative_imports(folder):
+        g[here].add(target)
+        while "." in target:                        # importing a.b runs a's __init__ first,
+            target = target.rpartition(".")[0]      # unless a is the importer's own package
+            if not (here == target or here.startswith(target + ".")):
+                g[here].add(target)
+    mods = {_module_of(folder, p) for p in folder.rglob("*.py")}
     return {m: g[m] & mods for m in mods}
 
 
@@ -62,3 +93,25 @@ def test_the_cycle_finder_finds_a_cycle():
 def test_no_import_cycles(package):
     cycles = _cycles(_graph(ROOT / package))
     assert not cycles, f"{package}: modules importing each other: {cycles}"
+
+
+@pytest.mark.parametrize("package", ["cosim/railcosim", "fmu_src/curvedrail"])
+def test_the_groups_form_layers_too(package):
+    """The groups by role (subpackages; a top-level module is a group of its own) import each other
+    without a cycle either: e.g. railcosim's fmi knows no case file, curvedrail's vehicle no rail
+    model (docs/code.md lists the layers)."""
+    g = _graph(ROOT / package)
+    groups = collections.defaultdict(set)
+    for a, bs in g.items():
+        groups[a.split(".")[0]] |= {b.split(".")[0] for b in bs} - {a.split(".")[0]}
+    cycles = _cycles({k: groups[k] for k in list(groups)})
+    assert not cycles, f"{package}: groups importing each other: {cycles}"
+
+
+@pytest.mark.parametrize("package", ["cosim/railcosim", "fmu_src/curvedrail"])
+def test_every_relative_import_names_a_module(package):
+    """After a module moves, an import that still names its old place would fail only when it
+    runs (some are inside functions that a run may not reach): found here from the source."""
+    folder = ROOT / package
+    bad = [f"{where}: {target}" for _, target, where in _relative_imports(folder) if _resolve(folder, target) is None]
+    assert not bad, f"relative imports of modules that do not exist: {bad}"

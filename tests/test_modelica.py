@@ -402,7 +402,7 @@ def test_train_on_prescribed_rail_equals_python(stub):
 def test_train_has_the_interface_of_the_vehicle_fmu(stub):
     # the 6-car Train: inputs u_rail[24], v_rail[24], outputs F[24] (and z_wheel[24]), the names of
     # the vehicle FMU's coupling variables (reference: the FMU builder's variable list)
-    from railcosim.build import vehicle_units
+    from railcosim.fmus.build import vehicle_units
 
     m = flatten("CurvedRailCosim.Vehicles.Train", stub)
     inputs = {v.symbol.name(): v.symbol.shape for v in m.inputs}

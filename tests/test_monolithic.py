@@ -1,4 +1,4 @@
-"""Verification of curvedrail.monolithic (vehicle + rail integrated together, implicit contact).
+"""Verification of curvedrail.models.monolithic (vehicle + rail integrated together, implicit contact).
 
 References: the static point receptance of the periodic track (frequency-domain Floquet solver, a
 different method from the time-domain Green's functions) and Hertz's law in closed form for a
@@ -12,10 +12,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from curvedrail import DirectFixation, PeriodicTrack, metro_direct_fixation
-from curvedrail import roughness as rg
-from curvedrail.contact import contact_constant, hertz_compression
+from curvedrail.vehicle import roughness as rg
+from curvedrail.vehicle.contact import contact_constant, hertz_compression
 from curvedrail.greens import compute_greens, greens_table
-from curvedrail.monolithic import MonolithicSolver
+from curvedrail.models.monolithic import MonolithicSolver
 from curvedrail.vehicle import TrainParams, VehicleIntegrator, VehicleModel, metro_car
 
 TRACK = metro_direct_fixation(400.0)

@@ -1,4 +1,4 @@
-"""Verification of curvedrail.moving (loads moving over the infinite periodic track).
+"""Verification of curvedrail.track.moving (loads moving over the infinite periodic track).
 
 References: a brute-force quadrature over the load position of the Floquet receptance (the cell
 sum and the in-cell Van Loan integral are not used), the static influence line from the
@@ -14,7 +14,7 @@ import pytest
 from scipy.integrate import simpson
 
 from curvedrail import CHN60, ParameterError, PeriodicTrack, metro_direct_fixation
-from curvedrail.moving import moving_load_response, moving_load_spectrum
+from curvedrail.track.moving import moving_load_response, moving_load_spectrum
 
 TRACK = metro_direct_fixation(400.0)
 D = TRACK.spacing

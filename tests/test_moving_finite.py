@@ -1,4 +1,4 @@
-"""Verification of curvedrail.moving_finite (moving load on a finite beam, frequency domain with
+"""Verification of curvedrail.track.moving_finite (moving load on a finite beam, frequency domain with
 an exponential window) against methods that share none of its numerics.
 
 (a) Yang, Wu & Yau (2001) curved beam (fork supports, 6-state Timoshenko + St Venant torsion,
@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 from curvedrail import ParameterError
-from curvedrail.finite import FiniteBeam
-from curvedrail.moving_finite import filon_linear, moving_load_response
+from curvedrail.track.finite import FiniteBeam
+from curvedrail.track.moving_finite import filon_linear, moving_load_response
 from curvedrail.params import DirectFixation, Hysteretic, Kelvin
 from railcosim import cases
 
@@ -201,7 +201,7 @@ def test_curved_beam_quasi_static_history_equals_static_influence_line():
 def test_two_load_solve_equals_finite_beam_displacements():
     # the moving-load solver's banded solve (both loads at once, FiniteBeam's private assembly)
     # against the public FiniteBeam.displacements at a complex frequency
-    from curvedrail.moving_finite import _unit_load_solves
+    from curvedrail.track.moving_finite import _unit_load_solves
     beam = yang_beam()
     w = np.array([2 * np.pi * 7.0 - 2.5j, -0.3j])
     s = np.linspace(0, beam.length, 25)
@@ -256,8 +256,8 @@ def test_supported_beam_and_invalid_inputs():
 
 def test_job_writes_csv_with_state_signs(tmp_path, yang):
     # the job reproduces the solver's result (same settings) and writes the documented columns
-    from railcosim.moving_finite_job import run_moving_load_finite
-    from railcosim.results import read_csv
+    from railcosim.jobs.moving_finite_job import run_moving_load_finite
+    from railcosim.output.results import read_csv
     beam, res, w_m, p_m = yang
     out = run_moving_load_finite(cases.load_case("yang2001"), tmp_path / "m.csv", tmp_path / "m.png")
     cols = read_csv(out.csv)

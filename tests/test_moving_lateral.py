@@ -1,5 +1,5 @@
 """Loads moving over the infinite periodic track with both planes (issue 18):
-curvedrail.moving.moving_load_spectrum3d / moving_load_response on a lateral.Track3D.
+curvedrail.track.moving.moving_load_spectrum3d / moving_load_response on a lateral.Track3D.
 
 References: a brute-force quadrature over the load position of the 3D Floquet receptance, taken
 the other way round by reciprocity (one load at the receiver, the conjugate response along the
@@ -13,9 +13,9 @@ import pytest
 from scipy.integrate import simpson
 
 from curvedrail import ParameterError
-from curvedrail.lateral import metro_3d
-from curvedrail.moving import moving_load_response, moving_load_spectrum3d
-from curvedrail.periodic3d import PeriodicTrack3D
+from curvedrail.track.lateral import metro_3d
+from curvedrail.track.moving import moving_load_response, moving_load_spectrum3d
+from curvedrail.track.periodic3d import PeriodicTrack3D
 
 TRACK3D = metro_3d(400.0)
 D = TRACK3D.track.spacing
@@ -109,7 +109,7 @@ def test_bad_load_names_the_parameter():
 
 
 def test_moving_load_job_with_a_lateral_load(tmp_path):
-    # `curvedrail moving-load CASE --lateral-load N` (railcosim.moving_job): at 0.5 m/s the
+    # `curvedrail moving-load CASE --lateral-load N` (railcosim.jobs.moving_job): at 0.5 m/s the
     # columns are the static influence lines of the rail in both planes for a 10 kN lateral force
     # at the head (no vertical load): the head's lateral displacement peaks at the static point
     # receptance (PeriodicTrack3D at 1 mHz; 3.461 mm mid-span, docs/physics-lateral.md §8), the
@@ -119,7 +119,7 @@ def test_moving_load_job_with_a_lateral_load(tmp_path):
     # scales to 1.5e-3 at most; measured 3e-4, 1e-3), 5e-3 for the vertical cross term, which
     # also lags by the vertical pads' c/k = 12 ms (measured 2.8e-3).
     from railcosim import cases
-    from railcosim.moving_job import run_moving_load
+    from railcosim.jobs.moving_job import run_moving_load
 
     case = cases.load_case("metro_r400")
     res = run_moving_load(case, tmp_path / "m.csv", speed_m_per_s=0.5, load_N=0.0, lateral_N=1e4, f_max_Hz=20.0)

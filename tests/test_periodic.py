@@ -1,4 +1,4 @@
-"""Verification of curvedrail.periodic (Floquet-Bloch receptance of the infinite periodic track).
+"""Verification of curvedrail.track.periodic (Floquet-Bloch receptance of the infinite periodic track).
 
 References: the closed-form infinite Timoshenko beam on a continuous Winkler foundation
 (tests/references.py, dispersion relation + residues), the Winkler estimate F beta/(2k), the

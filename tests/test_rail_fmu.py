@@ -3,7 +3,7 @@
 One small FMU per module (3 wheels, solver.dt = 5e-4 s, built in about 1.5 s with its Green's
 functions shipped) and a temporary Green's function cache (CURVEDRAIL_CACHE). References are
 independent of the FMU plumbing: the core's static receptance (PeriodicTrack at 1 mHz), the
-core's frequency-domain moving-load solution (curvedrail.moving, no lattice, no kernels), the
+core's frequency-domain moving-load solution (curvedrail.track.moving, no lattice, no kernels), the
 core's TrackUnderTrain stepped directly, linearity, fmpy's model-description validator and a
 second FMI master (libcosim, C++).
 
@@ -29,9 +29,10 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from curvedrail.moving import moving_load_response  # noqa: E402
-from curvedrail.periodic import PeriodicTrack  # noqa: E402
-from curvedrail.track_model import unpack_rows, TrackUnderTrain, rail_defaults, track_from_parameters  # noqa: E402
+from curvedrail.track.moving import moving_load_response  # noqa: E402
+from curvedrail.track.periodic import PeriodicTrack  # noqa: E402
+from curvedrail.models.packing import unpack_rows  # noqa: E402
+from curvedrail.models.track_model import TrackUnderTrain, rail_defaults, track_from_parameters  # noqa: E402
 
 N_WHEELS = 3
 S0 = [0.3, -2.2, -4.7]          # off the support lattice (phi != 0), 2.5 m apart
@@ -65,7 +66,7 @@ def params():
 
 @pytest.fixture(scope="module")
 def fmu(cache_dir, params, tmp_path_factory):
-    from railcosim.build import build_rail_fmu
+    from railcosim.fmus.build import build_rail_fmu
 
     out = tmp_path_factory.mktemp("fmu")
     return build_rail_fmu(params, N_WHEELS, out, static_forces=[F_STATIC] * N_WHEELS)
@@ -140,7 +141,7 @@ def _status_of(call):
 # ----------------------------------------------------------------------------------------------
 # model description
 # ----------------------------------------------------------------------------------------------
-# Base-unit exponents written here by hand (independent of railcosim.build.UNITS).
+# Base-unit exponents written here by hand (independent of railcosim.fmus.build.UNITS).
 _BASE = {"N": {"kg": 1, "m": 1, "s": -2}, "Pa": {"kg": 1, "m": -1, "s": -2}, "Hz": {"s": -1},
          "m": {"m": 1}, "s": {"s": 1}, "kg": {"kg": 1}}
 
@@ -247,7 +248,7 @@ def test_low_speed_constant_forces_give_static_deflection(md, unzipped, params):
 
 
 def _passing_value(track, x_r, loads, V, f_max=1000.0):
-    """Fixed-receiver response at x_r at the instant the first load passes it (curvedrail.moving
+    """Fixed-receiver response at x_r at the instant the first load passes it (curvedrail.track.moving
     puts the middle of the loads at the middle of its window: with loads symmetric about the
     first load the first load passes at sample N/2)."""
     offs = [o for o, _ in loads]
@@ -260,7 +261,7 @@ def _passing_value(track, x_r, loads, V, f_max=1000.0):
 
 
 def test_constant_forces_at_50_kmh_reproduce_frequency_domain_moving_load(md, unzipped, params):
-    # Reference: curvedrail.moving.moving_load_response (frequency domain, Floquet cell sum,
+    # Reference: curvedrail.track.moving.moving_load_response (frequency domain, Floquet cell sum,
     # f_max = 1 kHz: truncation ~1e-4) at the wheel's position when it passes, the other wheels
     # offset by s_i - s_j. Tolerance 1 % (the issue's): Nyquist truncation -0.3..-0.44 % at
     # dt = 5e-4 s plus memory truncation/pruning <= 0.3 %.
@@ -650,7 +651,7 @@ def test_eccentric_contact_roll_outputs_equal_the_core(cache_dir, params, tmp_pa
     # the core TrackUnderTrain's contact displacements and twists bit for bit (same tables, same
     # arithmetic), and the twist must be the large, offset-driven one (the core's own physics is
     # checked against the receptances in tests/test_greens.py).
-    from railcosim.build import build_rail_fmu
+    from railcosim.fmus.build import build_rail_fmu
 
     p = dict(params)
     for i in range(1, N_WHEELS + 1):
@@ -786,7 +787,7 @@ def test_own_kernel_table_gives_the_stepped_own_response(params, tmp_path):
     # difference of two stepped runs from one saved state), at k0 before, at and after the
     # table's wrap-around (M steps per bay). Tolerance 1e-9 of the kernel: round-off of the
     # difference of displacements ~1e-3 m for a 1e-5 m effect. Unequal contact offsets: None.
-    from curvedrail.track_model import own_compliances
+    from curvedrail.models.packing import own_compliances
 
     core = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     K, M = 4, core.table.M
@@ -820,9 +821,9 @@ def test_fused_step_sequence_equals_single_steps(params, tmp_path):
     # part and the observer's buffer wrap around). The same arithmetic in the same order:
     # displacements, observer outputs and the engines' states bit for bit.
     pytest.importorskip("numba")
-    from curvedrail import _jit
+    from curvedrail import kernels
 
-    assert _jit.kernels("_jit_rail") is not None, _jit.reason_unavailable   # else both sides are numpy
+    assert kernels.load("rail") is not None, kernels.reason_unavailable   # else both sides are numpy
     a = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     b = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     F = _forces(420, 9)
@@ -846,16 +847,16 @@ def test_fused_step_sequence_equals_single_steps(params, tmp_path):
 @pytest.mark.parametrize("patch", [0.0, 0.011])
 def test_compiled_rail_steps_equal_the_numpy_code(params, tmp_path, patch):
     # The engine's steps (exact part and exponential tail, the observer, the interface
-    # models) run numba kernels (curvedrail._jit_rail) when numba is installed. Reference: the
+    # models) run numba kernels (curvedrail.kernels.rail) when numba is installed. Reference: the
     # numpy code they were written from (use_jit = False), fed the same forces for 300 steps
     # (0.15 s: the exact part wraps around many times). Only the order of the sums differs:
     # agreement within 1e-12 of the displacement (measured ~1e-16), v and a
     # accordingly. With and without a contact patch (the observer's spread kinks; the wheels
     # cross supports, i.e. kinks, in these steps).
     pytest.importorskip("numba")
-    from curvedrail import _jit
+    from curvedrail import kernels
 
-    assert _jit.kernels("_jit_rail") is not None, _jit.reason_unavailable
+    assert kernels.load("rail") is not None, kernels.reason_unavailable
     params = dict(params, **{"obs.contact_patch": patch})
     a = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])
     b = TrackUnderTrain(params, N_WHEELS, cache_dirs=[tmp_path])

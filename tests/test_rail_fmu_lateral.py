@@ -19,8 +19,8 @@ pytest.importorskip("pythonfmu")
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from curvedrail.moving import moving_load_response  # noqa: E402
-from curvedrail.track_model import (TrackUnderTrain, lateral_defaults, rail_defaults,  # noqa: E402
+from curvedrail.track.moving import moving_load_response  # noqa: E402
+from curvedrail.models.track_model import (TrackUnderTrain, lateral_defaults, rail_defaults,  # noqa: E402
                                     track3d_from_parameters)
 
 N = 2
@@ -45,7 +45,7 @@ def params(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fmu(params, tmp_path_factory):
-    from railcosim.build import build_rail_fmu
+    from railcosim.fmus.build import build_rail_fmu
 
     out = tmp_path_factory.mktemp("fmu_lateral")
     path = build_rail_fmu(params, N, out, static_forces=F, lateral=True, static_lateral_forces=FY, substeps=K_SUB)
@@ -283,7 +283,7 @@ def test_the_fmu_ships_every_table_it_reads(params, tmp_path, monkeypatch):
     # table computed at instantiation) nor in the user cache.
     from pathlib import Path
 
-    from railcosim.build import build_rail_fmu
+    from railcosim.fmus.build import build_rail_fmu
     TrackUnderTrain({**params, "lateral": 1}, N)      # every table in the (module's) user cache first
     path = build_rail_fmu(params, N, tmp_path, static_forces=F, lateral=True, static_lateral_forces=FY)
     md, unzipped = read_model_description(path), extract(path, unzipdir=str(tmp_path / "x"))
@@ -362,8 +362,8 @@ def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypat
     # of the largest (the Nyquist truncation at 5e-4 s, as test_engine_in_both_planes...; the
     # vertical forces' dynamic part, 0.1 % of them, is left out of the reference).
     from railcosim import cases
-    from railcosim.build import curving_forces, rail_parameters_from_case
-    from railcosim.simulate import run_simulation
+    from railcosim.fmus.build import curving_forces, rail_parameters_from_case
+    from railcosim.jobs.simulate import run_simulation
     from curvedrail.vehicle import VehicleModel
 
     monkeypatch.setenv("CURVEDRAIL_CACHE", str(case_greens))
@@ -409,8 +409,8 @@ def test_the_vehicle_fmu_drives_the_rail_with_its_curving_forces(tmp_path, monke
 
     from fmpy import read_model_description as rmd
     from railcosim import cases
-    from railcosim.build import build_vehicle_fmu, rail_parameters_from_case
-    from railcosim.simulate import ensure_fmus, run_simulation
+    from railcosim.fmus.build import build_vehicle_fmu, rail_parameters_from_case
+    from railcosim.jobs.simulate import ensure_fmus, run_simulation
     from curvedrail.vehicle import VehicleModel
 
     monkeypatch.setenv("CURVEDRAIL_CACHE", str(case_greens))

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from railcosim import results
+from railcosim.output import results
 
 
 def _columns(n=5000):
@@ -48,7 +48,7 @@ def test_hdf5_reads_back_with_h5py_alone_and_matches_the_csv(tmp_path):
 def test_fmu_cache_builds_once_and_links(tmp_path, monkeypatch):
     """The same build asked for twice is built once; the links in a result folder are the cached
     files themselves (same inode); another stamp is another build; the cache keeps KEEP builds."""
-    from railcosim import fmu_cache
+    from railcosim.fmi import fmu_cache
 
     monkeypatch.setenv("CURVEDRAIL_CACHE", str(tmp_path / "cache"))
     builds = []
@@ -76,7 +76,7 @@ def test_fmu_cache_builds_once_and_links(tmp_path, monkeypatch):
 def test_drawing_envelope_keeps_every_extreme():
     """Decimated for drawing only: at most DRAW_POINTS points per line, and the drawn curve reaches
     the signal's true minimum and maximum (a 2 kHz burst of 1 ms in 9.5 s at 1e-4 s)."""
-    from railcosim.plots import DRAW_POINTS, band, envelope
+    from railcosim.output.plots import DRAW_POINTS, band, envelope
 
     t = np.arange(95121) * 1e-4
     y = 1e-3 * np.sin(2 * np.pi * 3.0 * t)
@@ -95,7 +95,7 @@ def test_run_without_histories_writes_only_what_the_summary_needs(tmp_path):
     job's split), spectrum.csv and the FMU log; no histories, plots or FMU links."""
     pytest.importorskip("pythonfmu")
     from railcosim import cases
-    from railcosim.simulate import run_simulation
+    from railcosim.jobs.simulate import run_simulation
 
     case = cases.load_case("metro_r400")
     case["train"].update({"cars": "T", "front_position_m": -1.0})
@@ -110,7 +110,7 @@ def test_run_without_histories_writes_only_what_the_summary_needs(tmp_path):
     assert {"FMUs (build or cache) and loading", "co-simulation", "results"} <= set(meta["summary"]["job_split_s"])
     # 0.05 s: the train does not reach the accelerometer, so some figures do not exist (null, not
     # NaN), and the record resolves only the bands above 1 / 0.05 s: spectrum.csv lists those only
-    from railcosim.results import read_csv
+    from railcosim.output.results import read_csv
     spec = read_csv(tmp_path / "point" / "spectrum.csv")
     assert len(spec["level_dB"]) > 0 and np.all(np.isfinite(spec["level_dB"]))
     assert spec["lower_frequency_Hz"].min() > 1 / 0.05 * 0.2
@@ -118,7 +118,7 @@ def test_run_without_histories_writes_only_what_the_summary_needs(tmp_path):
 
 def _short_run(tmp_path, name="run"):
     from railcosim import cases
-    from railcosim.simulate import run_simulation
+    from railcosim.jobs.simulate import run_simulation
 
     case = cases.load_case("metro_r400")
     case["train"].update({"cars": "T", "front_position_m": -1.0})
@@ -149,7 +149,7 @@ def test_a_failing_plot_loses_no_result(tmp_path, monkeypatch, how):
     pytest.importorskip("pythonfmu")
     import os
 
-    from railcosim import plots
+    from railcosim.output import plots
 
     def broken(*args):
         if how == "raises":
@@ -163,6 +163,6 @@ def test_a_failing_plot_loses_no_result(tmp_path, monkeypatch, how):
     meta = json.loads((res.out_dir / "results.json").read_text())["summary"]
     assert ("no ink" if how == "raises" else "exit code 3") in meta["plot_error"]
     assert meta["F_peak_N"] > 1e4                  # the summary's figures are there (a static load of ~70 kN)
-    from railcosim.results import read_results
+    from railcosim.output.results import read_results
     cols = read_results(res.out_dir)
     assert len(cols["time_s"]) == len(res.columns["time_s"]) > 50

@@ -8,7 +8,7 @@ import scipy.integrate
 import scipy.signal
 
 from curvedrail._validate import ParameterError
-from curvedrail.roughness import (FRA_A_V, BandSpectrum, RoughnessProfile, WheelRailRoughness,
+from curvedrail.vehicle.roughness import (FRA_A_V, BandSpectrum, RoughnessProfile, WheelRailRoughness,
                                   band_centre, band_edges, combine_spectra, fra_psd,
                                   fra_variance, generate_band_profile, generate_fra_profile,
                                   spectrum, third_octave_analysis)

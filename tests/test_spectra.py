@@ -1,8 +1,8 @@
-"""Tests of railcosim.spectra against closed forms, statistics and the IEC 61260-1 tables."""
+"""Tests of railcosim.output.spectra against closed forms, statistics and the IEC 61260-1 tables."""
 import numpy as np
 import pytest
 
-from railcosim import spectra as sp
+from railcosim.output import spectra as sp
 
 # Exact mid-band frequencies as printed (5 significant digits) in IEC 61260-1:2014 Annex E,
 # base-10 one-third-octave bands, keyed by nominal frequency.

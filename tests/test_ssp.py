@@ -1,11 +1,11 @@
-"""Tests of the SSP archive (cosim/railcosim/ssp.py, written by build_fmus as DIR/CurvedRailCosim.ssp).
+"""Tests of the SSP archive (cosim/railcosim/fmus/ssp.py, written by build_fmus as DIR/CurvedRailCosim.ssp).
 
 One 1-car case (4 wheels, ISO 3095 roughness, communication step 5e-4 s), built once per module
 with a temporary Green's function cache. References independent of ssp.py: the FMUs' own model
 descriptions (variables, causalities, start values set by the builder) and a second FMI master,
 libcosim (C++, via libcosimpy), which loads the archive by itself (unzips it, reads the .ssd and
 the .ssv parameter sets, resolves the FMUs, wires the connections, takes the step from the OSP
-annotation) and runs it; its results are compared with our master (railcosim.master.Master,
+annotation) and runs it; its results are compared with our master (railcosim.coupling.master.Master,
 algorithm 'jacobi', the same fixed step). libcosim runs in a subprocess: a crash must not take
 the test session. libcosimpy takes step sizes in nanoseconds.
 
@@ -41,11 +41,13 @@ pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 from fmpy import read_model_description  # noqa: E402
 
-from railcosim import cases, ssp  # noqa: E402
+from railcosim import cases
+
+from railcosim.fmus import ssp  # noqa: E402
 from railcosim.fmi import Slave  # noqa: E402
-from railcosim.fmus import build_fmus  # noqa: E402
-from railcosim.master import Master, Recorder  # noqa: E402
-from railcosim.simulate import connections  # noqa: E402
+from railcosim.jobs.build_fmus import build_fmus  # noqa: E402
+from railcosim.coupling.master import Master, Recorder  # noqa: E402
+from railcosim.jobs.simulate import connections  # noqa: E402
 
 from libcosim_host import run_ssp  # noqa: E402
 

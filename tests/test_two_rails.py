@@ -1,7 +1,7 @@
 """Both rails of the curve (issue 19): MetroTrainTwoRails on two CurvedRailTrackContact instances
-(railcosim.two_rails), through our master (fmpy).
+(railcosim.jobs.two_rails), through our master (fmpy).
 
-References: the one-rail contact-form co-simulation (railcosim.contact_form) of the same case for
+References: the one-rail contact-form co-simulation (railcosim.jobs.contact_form) of the same case for
 the symmetric case (equal rails, no cant deficiency, the same roughness on both rails: each side of
 the car is then exactly the one-rail half vehicle, tests/test_vehicle_two_sided.py); the hand
 formula of the load transfer for the curve (docs/vehicle-two-sided.md: ΔQ_side = [a_nc Σ m h +
@@ -20,8 +20,8 @@ pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
 from railcosim import cases  # noqa: E402
-from railcosim.contact_form import run_contact_simulation  # noqa: E402
-from railcosim.two_rails import rail_parameters, run_two_rail_simulation, static_loads, vehicle_parameters  # noqa: E402
+from railcosim.jobs.contact_form import run_contact_simulation  # noqa: E402
+from railcosim.jobs.two_rails import rail_parameters, run_two_rail_simulation, static_loads, vehicle_parameters  # noqa: E402
 
 T = 0.12                     # s: 1.7 m of travel, the car's first wheel past the accelerometer
 
@@ -160,7 +160,7 @@ def test_each_rail_lies_at_its_radius_with_radial_supports(cache):
      "[roughness] rails = 'independent' is invalid with type = 'file'"),
 ])
 def test_bad_two_rail_input_is_named_before_anything_is_built(edit, message):
-    from railcosim.simulate import check_simulation
+    from railcosim.jobs.simulate import check_simulation
     case = _case(400.0)
     edit(case)
     with pytest.raises(cases.ParameterError) as exc:
@@ -177,7 +177,7 @@ def test_libcosim_runs_the_two_rail_archive_like_our_master(cache, tmp_path):
     # archive's test in tests/test_contact_form.py). That the right rail carries the outer load
     # shows that libcosim applied the right rail's parameter set.
     from libcosim_host import run_ssp
-    from railcosim.two_rails import ensure_fmus, write_ssp
+    from railcosim.jobs.two_rails import ensure_fmus, write_ssp
     case = _case(400.0)
     paths = ensure_fmus(case, tmp_path / "fmus")
     archive = write_ssp(paths, tmp_path / "two_rails.ssp", case)
@@ -199,7 +199,7 @@ def test_libcosim_runs_the_two_rail_archive_like_our_master(cache, tmp_path):
 def curve_rough():
     """The 400 m curve without cant, EN ISO 3095 limit roughness drawn independently for each rail
     (seeds 3 and 4), 0.6 s from static equilibrium; the monolithic reference of it."""
-    from railcosim.two_rails import monolithic
+    from railcosim.jobs.two_rails import monolithic
     case = _case(400.0, 0.0, roughness="iso3095")
     case["roughness"].update(rails="independent", length_m=50.0)
     return case, monolithic(case, 0.6)
@@ -229,7 +229,7 @@ def test_co_simulation_on_both_rails_against_the_monolithic_reference(cache, tmp
 def _passing(t3, V, x, loads, load, resp, f_max):
     """The response at x the instant the loads (offset behind x, N) pass as they do: the middle
     of moving_load_response's window (as tests/test_rail_fmu_lateral.py)."""
-    from curvedrail.moving import moving_load_response
+    from curvedrail.track.moving import moving_load_response
     m = max(abs(o) for o, _ in loads)
     r = moving_load_response(t3, V, x, list(loads) + [(-m - 1.0, 0.0), (m + 1.0, 0.0)], load=load, response=resp,
                              f_max=f_max, duration=3.0)
@@ -249,8 +249,8 @@ def test_both_rails_in_both_planes_carry_their_curving_forces(cache, tmp_path):
     # vertical loads and lateral forces, within 1 % of the largest (the engine at 1e-3 s against
     # the reference cut at the same Nyquist frequency, 500 Hz; the contact forces' dynamic part,
     # 0.3 % of them, is left out of the reference; measured 0.48 %).
-    from curvedrail.track_model import track3d_from_parameters
-    from railcosim.two_rails import curving_forces
+    from curvedrail.models.track_model import track3d_from_parameters
+    from railcosim.jobs.two_rails import curving_forces
     case = _case("inf", 0.1)
     case["fmu"] = {"lateral": True}
     case["simulation"]["dt_s"] = 1e-3

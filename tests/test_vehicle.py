@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from curvedrail._validate import ParameterError
-from curvedrail.contact import hertz_compression, hertz_stiffness
+from curvedrail.vehicle.contact import hertz_compression, hertz_stiffness
 from curvedrail.vehicle import (CarParams, ContactIntegrator, TrainParams, VehicleIntegrator,
                                 VehicleModel, metro_car, metro_train)
 
@@ -308,7 +308,7 @@ def test_contact_with_rail_interface_model_equals_secant_solution():
     # rail's over one 1e-4 s step) and a free displacement swinging 40 µm at 90 Hz, rough wheels.
     # Both converge far below the tolerance: secant to 1e-11 m in u (k_H 1.2e9 N/m -> 0.012 N);
     # forces agree within 0.1 N of 70 kN.
-    from curvedrail.train_model import TrainModel, train_defaults
+    from curvedrail.models.train_model import TrainModel, train_defaults
 
     p = train_defaults()
     p.update({"roughness.type": 1, "roughness.seed": 3})
@@ -345,17 +345,17 @@ def test_contact_with_rail_interface_model_equals_secant_solution():
 
 
 def test_compiled_substep_with_rail_equals_the_numpy_code():
-    # ContactIntegrator.substep_with_rail runs a numba kernel (curvedrail._jit_vehicle) when numba
+    # ContactIntegrator.substep_with_rail runs a numba kernel (curvedrail.kernels.vehicle) when numba
     # is installed. Reference: the numpy implementation of the same algorithm
     # (_substep_with_rail_numpy), on the six-car train with rough wheels and a rail swinging
     # 40 µm at 90 Hz. Only the order of the sums differs, so states agree to round-off: the
     # forces within 1e-6 N of 70 kN (1e-11 relative; measured 6e-9 N) over 400 steps, and the
     # Newton iterations exactly.
     pytest.importorskip("numba")
-    from curvedrail import _jit
-    from curvedrail.train_model import TrainModel, train_defaults
+    from curvedrail import kernels
+    from curvedrail.models.train_model import TrainModel, train_defaults
 
-    assert _jit.kernels("_jit_vehicle") is not None, _jit.reason_unavailable
+    assert kernels.load("vehicle") is not None, kernels.reason_unavailable
     p = train_defaults()
     p.update({"roughness.type": 1, "roughness.seed": 3})
     jit, ref = TrainModel(p, 6), TrainModel(p, 6)
@@ -384,7 +384,7 @@ def test_block_layout_holds_every_nonzero_one_block_per_car():
     # parts of the discretisation). Reference: the dense matrices themselves. For the six-car
     # train: six blocks of 20 states and 4 wheels (the cars couple only through the rail), and
     # the blocks put back together give big, Gg1 and the wheel rows exactly (no nonzero lost).
-    from curvedrail.train_model import TrainModel, train_defaults
+    from curvedrail.models.train_model import TrainModel, train_defaults
     from curvedrail.vehicle import _blocks
 
     tm_ = TrainModel(train_defaults(), 6)
@@ -417,7 +417,7 @@ def test_substeps_in_one_kernel_call_equal_the_substep_loop():
     # Same arithmetic per substep, in another order: forces within 1e-6 N of 70 kN, states to
     # round-off, the same Newton iterations. Also: the substeps' mean forces average to F_mean.
     pytest.importorskip("numba")
-    from curvedrail.train_model import TrainModel, train_defaults
+    from curvedrail.models.train_model import TrainModel, train_defaults
 
     p = train_defaults()
     p.update({"roughness.type": 1, "roughness.seed": 3})
@@ -425,9 +425,9 @@ def test_substeps_in_one_kernel_call_equal_the_substep_loop():
     jit.initialize(1e-3)
     ref.initialize(1e-3)
     ref.integrator.use_jit = False                 # no kernel: the loop of step_interface
-    from curvedrail import _jit
+    from curvedrail import kernels
 
-    assert _jit.kernels("_jit_vehicle") is not None, _jit.reason_unavailable
+    assert kernels.load("vehicle") is not None, kernels.reason_unavailable
     done_by_kernel = []
     compiled = jit.integrator.substeps_with_rail
     jit.integrator.substeps_with_rail = lambda *a: done_by_kernel.append(compiled(*a)) or done_by_kernel[-1]
@@ -457,7 +457,7 @@ def test_car_accelerations_equal_the_full_evaluation():
     # (f - K q - C v)/m. Reference: ContactIntegrator.accelerations (every DOF, with the contact
     # forces) picked at the carbody and bogie DOFs, on a rough-wheel run of two cars. Same
     # equations, sums in another order: equal within 1e-9 of the largest value.
-    from curvedrail.train_model import TrainModel, train_defaults
+    from curvedrail.models.train_model import TrainModel, train_defaults
 
     p = train_defaults()
     p.update({"roughness.type": 1, "roughness.seed": 2})

@@ -1,5 +1,5 @@
 """Tests of the vehicle FMU (MetroTrain.fmu, pythonfmu) through fmpy, and of its glue
-curvedrail.train_model.
+curvedrail.models.train_model.
 
 One small FMU per module (1 car, 4 wheels, ISO 3095 roughness), built here with a minimal
 builder call (the contract of the project's builder: script fmu_src/MetroTrain.py, project files
@@ -22,8 +22,8 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 import curvedrail  # noqa: E402
 from curvedrail import ParameterError  # noqa: E402
-from curvedrail import roughness as rg  # noqa: E402
-from curvedrail.train_model import TrainModel, train_defaults, validate  # noqa: E402
+from curvedrail.vehicle import roughness as rg  # noqa: E402
+from curvedrail.models.train_model import TrainModel, train_defaults, validate  # noqa: E402
 from curvedrail.vehicle import TrainParams, VehicleIntegrator, VehicleModel, metro_car  # noqa: E402
 
 N_CARS, N = 1, 4

@@ -1,4 +1,4 @@
-"""Whole-car model on both rails (curvedrail.vehicle2s), each check against something independent
+"""Whole-car model on both rails (curvedrail.vehicle.two_sided), each check against something independent
 of its assembly: the one-rail half vehicle, hand statics of load transfer, closed-form roll
 equilibria and roll frequencies derived by moment balance, and mirror symmetry."""
 import dataclasses
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from curvedrail.vehicle import ForceDrivenIntegrator, TrainParams, VehicleModel, metro_car
-from curvedrail.vehicle2s import (Curve, TwoSidedForceDrivenIntegrator, TwoSidedVehicleModel,
+from curvedrail.vehicle.two_sided import (Curve, TwoSidedForceDrivenIntegrator, TwoSidedVehicleModel,
                                   equilibrium_cant_m, load_transfer_per_side, loaded_carbody,
                                   metro_roll, track_plane_accelerations)
 
@@ -263,7 +263,7 @@ def test_force_driven_starts_in_equilibrium_on_a_curve():
 # ---------------------------------------------------------------- flat parameters ------
 def test_flat_parameters_build_the_metro_model_and_name_bad_values():
     from curvedrail._validate import ParameterError
-    from curvedrail.vehicle2s import ForceDrivenTrain2s, model_from_parameters
+    from curvedrail.models.two_rail_train import ForceDrivenTrain2s, model_from_parameters
     p = {"curve.radius": 400.0, "curve.cant": 0.0, "speed": V}
     m = model_from_parameters(p, 1)
     ref = one_car(Curve(R, V, 0.0))
@@ -290,7 +290,7 @@ def test_flat_parameters_build_the_metro_model_and_name_bad_values():
     (0, 0.075, (-0.4905, 76.55, 63.27, -6.402, -0.236, -3.484, -1.440)),
 ])
 def test_metro_figures_of_the_docs(kmh, cant, row):
-    from curvedrail.vehicle2s import quasi_static_summary
+    from curvedrail.vehicle.two_sided import quasi_static_summary
     s = quasi_static_summary(one_car(Curve(R, kmh / 3.6, cant)))
     got = (s["a_nc"], s["Q_inner"][0] / 1e3, s["Q_outer"][0] / 1e3, s["dQ_rigid"] / 4e3,
            s["dQ_roll"] / 4e3, s["phi_carbody"] * 1e3, s["phi_bogie"] * 1e3)
@@ -356,9 +356,9 @@ def test_contact_coordinates_with_the_contact_integrator_against_dop853():
     # the static equilibrium, whose accelerations vanish to 1e-12.
     from scipy.integrate import solve_ivp
 
-    from curvedrail.contact import hertz_force
+    from curvedrail.vehicle.contact import hertz_force
     from curvedrail.vehicle import ContactIntegrator, static_equilibrium
-    from curvedrail.vehicle2s import ContactCoordinates
+    from curvedrail.vehicle.two_sided import ContactCoordinates
     m = one_car(Curve(400.0, 13.8889, 0.0))
     cc = ContactCoordinates(m)
     q, F = static_equilibrium(cc.K, cc.f_gravity, cc.wheel_dofs, cc.G)

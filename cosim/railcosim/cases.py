@@ -17,7 +17,7 @@ import numpy as np
 from curvedrail import params as P
 from curvedrail import _validate as v
 from curvedrail._validate import ParameterError
-from curvedrail.finite import FiniteBeam
+from curvedrail.track.finite import FiniteBeam
 
 
 def shipped_cases() -> list[str]:
@@ -28,7 +28,7 @@ def shipped_cases() -> list[str]:
 # ----------------------------------------------------------------------------------------------
 # What a case file may hold: every table, every key, its type. Ranges are not written here:
 # they are checked by the objects the values go to (curvedrail.params, curvedrail.vehicle,
-# curvedrail.train_model, curvedrail.track_model), whose messages name the value by ``core``;
+# curvedrail.models.train_model, curvedrail.models.track_model), whose messages name the value by ``core``;
 # :func:`case_names` renames those to the case-file key. Adding a key is one line.
 # ----------------------------------------------------------------------------------------------
 NUMBER, INTEGER, STRING, BOOL, TABLE, NUMBERS = "number", "integer", "string", "boolean", "table", "list of numbers"
@@ -57,7 +57,7 @@ SOUND = "the range the track models are checked for"
 
 
 
-#: [coupling] form: the two coupling forms (railcosim.build builds each)
+#: [coupling] form: the two coupling forms (railcosim.fmus.build builds each)
 FORMS = ("force", "contact")
 #: [roughness] type and the vehicle FMU's roughness.type code
 ROUGHNESS_TYPES = {"none": 0, "iso3095": 1, "cnossos": 2, "fra": 3, "file": 4}
@@ -77,12 +77,12 @@ def _roughness_types():
 
 
 def _roll_keys():
-    from curvedrail.vehicle2s import ROLL_CASE_KEYS
+    from curvedrail.models.two_rail_train import ROLL_CASE_KEYS
     return tuple(ROLL_CASE_KEYS)
 
 
 def _algorithms():
-    from .pipelined import ALGORITHMS
+    from .coupling.pipelined import ALGORITHMS
 
     return ALGORITHMS
 
@@ -96,7 +96,7 @@ def _mapping_keys():
 
 
 def _end_conditions():
-    from curvedrail.finite import END_CONDITIONS
+    from curvedrail.track.finite import END_CONDITIONS
 
     return tuple(END_CONDITIONS)
 
@@ -124,7 +124,7 @@ CASE_KEYS: dict = {
               Key("left", STRING, _end_conditions, core="beam.left"),
               Key("right", STRING, _end_conditions, core="beam.right"),
               Key("cant_m", NUMBER, limits=(-0.3, 0.3)), Key("rail_distance_m", NUMBER, limits=(0.5, 2.5)),
-              Key("rails", INTEGER)),                      # 1 or 2: railcosim.two_rails
+              Key("rails", INTEGER)),                      # 1 or 2: railcosim.jobs.two_rails
     "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E_Pa", limits=(1e8, 1e13)), Key("nu", NUMBER, core="rail.nu"),
                    Key("rho_kg_per_m3", NUMBER, core="rail.rho_kg_per_m3", limits=(10.0, 1e5)),
                    Key("A_m2", NUMBER, core="rail.A_m2", limits=(1e-5, 50.0)),
@@ -157,12 +157,12 @@ CASE_KEYS: dict = {
               Key("speed_m_per_s", NUMBER, core=("speed", "speed_m_per_s"), limits=(None, 150.0)),
               Key("front_position_m", NUMBER, core="s_front"),
               Key("contact_offset_m", NUMBER, core="wheel.e[1]_m"), Key("roll", TABLE)),
-    "train.roll": lambda: tuple(Key(k, NUMBER) for k in _roll_keys()),   # curvedrail.vehicle2s.ROLL_CASE_KEYS
+    "train.roll": lambda: tuple(Key(k, NUMBER) for k in _roll_keys()),   # curvedrail.models.two_rail_train.ROLL_CASE_KEYS
     "roughness": (Key("type", STRING, _roughness_types), Key("seed", INTEGER, core="roughness.seed"),
                   Key("scale", NUMBER, core="roughness.scale", limits=(None, 100.0)), Key("length_m", NUMBER, core="roughness.length"),
                   Key("dx_m", NUMBER, core="roughness.dx"), Key("fra_class", INTEGER, core="roughness.fra_class"),
                   Key("file", STRING, core="roughness.file"),
-                  Key("rails", STRING, ("same", "independent"))),     # two rails: railcosim.two_rails
+                  Key("rails", STRING, ("same", "independent"))),     # two rails: railcosim.jobs.two_rails
     "observation": (Key("position_m", NUMBER, core="obs.s_m"),
                     Key("contact_patch_m", NUMBER, core="obs.contact_patch_m")),
     "simulation": (Key("dt_s", NUMBER), Key("substeps", INTEGER, core="simulation.substeps"),
@@ -171,8 +171,8 @@ CASE_KEYS: dict = {
     "coupling": (Key("vehicle_fmu", STRING), Key("mapping", TABLE), Key("form", STRING, _forms),
                  Key("step_s", NUMBER)),
     "coupling.mapping": _mapping_keys,
-    "fmu": (Key("master_variables", BOOL),          # build-fmus: railcosim.build.master_variables_of
-            Key("lateral", BOOL)),                  # the rail FMU in both planes: railcosim.build.lateral_of
+    "fmu": (Key("master_variables", BOOL),          # build-fmus: railcosim.fmus.build.master_variables_of
+            Key("lateral", BOOL)),                  # the rail FMU in both planes: railcosim.fmus.build.lateral_of
     "moving_load": (Key("speed_m_per_s", NUMBER, core="speed_m_per_s"), Key("load_N", NUMBER, core="load_N"),
                     Key("receiver_m", NUMBER, core="receiver_m"), Key("load_frequency_Hz", NUMBER, core="load_frequency_Hz"),
                     Key("t_end_s", NUMBER, core="t_end_s"), Key("window_factor", NUMBER, core="window_factor"),
@@ -238,7 +238,7 @@ def check_keys(case: dict, table: str = "") -> None:
 
 def _spec_rule(key: Key) -> str:
     """' > 0 (m/s)': the range and unit of the vehicle FMU's ParamSpec the key goes to, if any."""
-    from curvedrail.train_model import _SPECS
+    from curvedrail.models.train_model import _SPECS
 
     for core in ((key.core,) if isinstance(key.core, str) else key.core):
         spec = _SPECS.get(core)
@@ -421,7 +421,7 @@ def track3d_from(case: dict):
     heights from [track.rail] (defaults CHN60; the centroid from e_sc_m), the fasteners' lateral
     and longitudinal Kelvin elements from [track.support] (defaults: the metro values for
     direct fixation, the ballasted preset's for a double layer)."""
-    from curvedrail import lateral as L
+    from curvedrail.track import lateral as L
 
     t = _get(case, "track", "case")
     track = track_from(case)
@@ -435,7 +435,7 @@ def track3d_from(case: dict):
 
 def _section3d(t: dict, rail):
     """The rail's section heights of [track.rail] (defaults CHN60's; the centroid from e_sc_m)."""
-    from curvedrail import lateral as L
+    from curvedrail.track import lateral as L
 
     r = t.get("rail", "CHN60")
     r = r if isinstance(r, dict) else {}
@@ -444,12 +444,12 @@ def _section3d(t: dict, rail):
 
 
 def beam3d_from(case: dict, f_max_Hz: float = 5000.0):
-    """The finite beam of a case in both planes (curvedrail.finite3d.FiniteTrack3D): the rail
+    """The finite beam of a case in both planes (curvedrail.track.finite3d.FiniteTrack3D): the rail
     and its section heights, with [track.support] its fasteners (every spacing_m from 0, as
     :func:`beam_from`, their lateral and longitudinal elements as :func:`track3d_from`); ends
     'fork' (w, v, φ held), 'clamped' or 'free'."""
-    from curvedrail import lateral as L
-    from curvedrail.finite3d import FiniteTrack3D
+    from curvedrail.track import lateral as L
+    from curvedrail.track.finite3d import FiniteTrack3D
 
     beam = beam_from(case, f_max_Hz)                # the checks of the out-of-plane beam
     t = _get(case, "track", "case")
@@ -594,12 +594,12 @@ JOBS = ("receptance", "moving-load", "build-fmus", "simulate", "sweep")
 
 def check_track(case: dict):
     """The case's track (periodic) or beam (finite), built as the jobs build it: the ranges are
-    those of curvedrail.params and curvedrail.finite, named by the case-file keys."""
+    those of curvedrail.params and curvedrail.track.finite, named by the case-file keys."""
     if "track" not in case:
         raise ParameterError("[track] is missing from the case file: every case describes a track")
     with case_names("track"):
         if track_kind(case) == "periodic":
-            from curvedrail.periodic import PeriodicTrack
+            from curvedrail.track.periodic import PeriodicTrack
 
             track = track_from(case)
             check_limits(case, ("track",))
@@ -646,7 +646,7 @@ MAX_ROUGHNESS_SAMPLES = 1e7
 def check_roughness_file(name: str) -> None:
     """A roughness CSV (position_m, roughness_m) that exists and reads (relative paths are
     already resolved against the case file's folder by load_case)."""
-    from curvedrail.roughness import RoughnessProfile
+    from curvedrail.vehicle.roughness import RoughnessProfile
 
     if not name:
         raise ParameterError("[roughness] file is missing from the case file: type = 'file' needs a CSV file "

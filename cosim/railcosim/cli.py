@@ -99,7 +99,7 @@ def _check_receptance(args) -> None:
 
 
 def _check_moving_load(args) -> None:
-    from .moving_job import check_moving_load
+    from .jobs.moving_job import check_moving_load
 
     case = _load(args)
     check_moving_load(case, args.speed, args.load, args.receiver, args.train, args.f_max, args.lateral_load)
@@ -110,7 +110,7 @@ def _check_moving_load(args) -> None:
 
 
 def _check_build_fmus(args) -> None:
-    from .simulate import check_simulation
+    from .jobs.simulate import check_simulation
 
     case = _load(args)
     form = getattr(args, "form", None)
@@ -121,7 +121,7 @@ def _check_build_fmus(args) -> None:
 
 
 def _check_simulate(args) -> None:
-    from .simulate import check_simulation
+    from .jobs.simulate import check_simulation
 
     if args.case is None:                     # demo
         if getattr(args, "lateral", False) and getattr(args, "two_rails", False):
@@ -138,7 +138,7 @@ def _check_simulate(args) -> None:
 
 
 def _check_sweep(args) -> None:
-    from .sweep import check_sweep
+    from .jobs.sweep import check_sweep
 
     case = _load(args)
     check_sweep(case, args.sweep, args.workers, args.step, args.duration, args.algorithm, args.record_every)
@@ -147,7 +147,7 @@ def _check_sweep(args) -> None:
 
 
 def _receptance(args) -> int:
-    from .receptance import run_receptance
+    from .jobs.receptance import run_receptance
 
     out = run_receptance(args.case, args.out, plot=args.plot, f_min=args.f_min, f_max=args.f_max,
                          n=args.n, load_position=args.load_position, response_offsets=args.response_offsets,
@@ -176,7 +176,7 @@ def _add_receptance(sub):
 
 
 def _build_fmus(args) -> int:
-    from .fmus import build_fmus
+    from .jobs.build_fmus import build_fmus
 
     forms = None if args.form is None else (["force", "contact"] if args.form == "both" else [args.form])
     paths = build_fmus(args.case, args.out, ship_greens=not args.no_greens, forms=forms)
@@ -200,7 +200,7 @@ def _add_build_fmus(sub):
 
 
 def _moving_load(args) -> int:
-    from .moving_job import run_moving_load
+    from .jobs.moving_job import run_moving_load
 
     res = run_moving_load(args.case, args.out, args.plot, args.speed, args.load, args.receiver, args.train, args.f_max,
                           args.lateral_load)
@@ -227,7 +227,7 @@ def _add_moving_load(sub):
 
 
 def _simulate(args) -> int:
-    from .simulate import run_simulation
+    from .jobs.simulate import run_simulation
 
     res = run_simulation(args.case, args.out, algorithm=args.algorithm, step=args.step, duration=args.duration,
                          record_every=args.record_every, progress=not args.no_progress, substeps=args.substeps,
@@ -282,7 +282,7 @@ def _add_simulate(sub, name, help_text, with_case=True):
 
 
 def _sweep(args) -> int:
-    from .sweep import run_sweep
+    from .jobs.sweep import run_sweep
 
     res = run_sweep(args.case, args.out, sweep=args.sweep, workers=args.workers, scheduler=args.scheduler,
                     step=args.step, duration=args.duration, algorithm=args.algorithm,

@@ -16,7 +16,7 @@ from .errors import ParameterError  # noqa: F401  (raised by the checks; importe
 @dataclass(frozen=True)
 class ParamSpec:
     """An FMU parameter: its FMI name, unit, description, the rule its value is checked by
-    (curvedrail.train_model's checks: ("pos",), ("nonneg",), ("finite",), ("choice", lo, hi);
+    (curvedrail.models.train_model's checks: ("pos",), ("nonneg",), ("finite",), ("choice", lo, hi);
     () where the model it goes to checks it) and its kind ('real', 'int', 'str')."""
 
     name: str
