@@ -3,7 +3,7 @@ them in fresh host processes (test_host_exit.py, test_fmu_travel.py).
 
 A 1-car train (4 wheels) on the metro_r400 track with its Green's functions shipped, as
 `curvedrail build-fmus` writes them: DIR/CurvedRailTrack.fmu, DIR/MetroTrain.fmu and
-DIR/CurvedRailCosim.ssp. The Green's function cache used while building is a temporary folder.
+DIR/CurvedRailCosim.ssp. The Green's function cache used while building is the session's (greens_cache).
 """
 from __future__ import annotations
 
@@ -13,6 +13,16 @@ from pathlib import Path
 import pytest
 
 _built: dict = {}
+_greens: list = []
+
+
+def greens_cache(tmp_path_factory) -> Path:
+    """The Green's function cache of the test session, shared by the tests that need tables but do
+    not test the cache itself: a table is a function of its key alone (curvedrail.greens.table_key
+    holds everything it depends on), so a table computed for one test serves another unchanged."""
+    if not _greens:
+        _greens.append(tmp_path_factory.mktemp("greens_session"))
+    return _greens[0]
 
 
 def small_case(**fmu):
@@ -36,7 +46,7 @@ def small_fmus(tmp_path_factory, **fmu) -> Path:
 
         out = tmp_path_factory.mktemp("small_fmus")
         with pytest.MonkeyPatch.context() as mp:
-            mp.setenv("CURVEDRAIL_CACHE", str(tmp_path_factory.mktemp("small_fmus_greens")))
+            mp.setenv("CURVEDRAIL_CACHE", str(greens_cache(tmp_path_factory)))
             build_fmus(small_case(**fmu), out)
         _built[key] = out
     return _built[key]

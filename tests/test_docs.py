@@ -93,6 +93,36 @@ def test_named_files_and_tests_exist(doc):
     assert not bad, f"{doc.name} names files or tests that do not exist: {sorted(set(bad))}"
 
 
+def _resolve_dotted(name: str) -> bool:
+    """Whether ``a.b.c`` is a module, or an attribute (at any depth) of the longest module prefix."""
+    import importlib
+
+    parts = name.split(".")
+    for k in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:k]))
+        except ImportError:
+            continue
+        try:
+            for attr in parts[k:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+@pytest.mark.parametrize("doc", [d for d in DOCS if d.name != "CHANGELOG.md"], ids=lambda p: p.name)
+def test_named_python_objects_exist(doc):
+    """Every ``curvedrail.x.y`` / ``railcosim.x.y`` the docs name in code is a module or an object
+    in one (the code moved once; the changelog keeps the old names, as history does)."""
+    names = set()
+    for span in _code_spans(doc.read_text()):
+        names |= set(re.findall(r"(?<![\w/.-])((?:curvedrail|railcosim)(?:\.[A-Za-z_]\w*)+)", span))
+    bad = sorted(n for n in names if not _resolve_dotted(n.rstrip(".")))
+    assert not bad, f"{doc.name}: names no module or object: {bad}"
+
+
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
 def test_links_and_anchors_resolve(doc):
     bad = []
@@ -174,12 +204,12 @@ def force_fmus(tmp_path_factory):
 @pytest.fixture(scope="module")
 def contact_fmus(tmp_path_factory):
     pytest.importorskip("pythonfmu")
-    from fmu_builds import small_case
+    from fmu_builds import greens_cache, small_case
     from railcosim.fmus import build
 
     out = tmp_path_factory.mktemp("docs_contact_fmus")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CURVEDRAIL_CACHE", str(tmp_path_factory.mktemp("docs_contact_greens")))
+        mp.setenv("CURVEDRAIL_CACHE", str(greens_cache(tmp_path_factory)))
         return build.build_contact_fmus(small_case(), out)
 
 

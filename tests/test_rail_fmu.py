@@ -21,6 +21,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from fmu_builds import greens_cache
 
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -50,7 +51,7 @@ I_OBS_U = OUT.index("obs.u")
 # ----------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("greens_cache")
+    d = greens_cache(tmp_path_factory)
     mp = pytest.MonkeyPatch()
     mp.setenv("CURVEDRAIL_CACHE", str(d))
     yield d

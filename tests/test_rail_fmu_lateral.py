@@ -13,6 +13,7 @@ lateral; the truncation at solver.tol = 1e-3 adds at most 0.1 % per kernel.
 """
 import numpy as np
 import pytest
+from fmu_builds import greens_cache
 
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -35,7 +36,7 @@ K_SUB = 4                   # the FMU's substep interface (built in; off unless 
 @pytest.fixture(scope="module")
 def params(tmp_path_factory):
     mp = pytest.MonkeyPatch()
-    mp.setenv("CURVEDRAIL_CACHE", str(tmp_path_factory.mktemp("greens_lateral")))
+    mp.setenv("CURVEDRAIL_CACHE", str(greens_cache(tmp_path_factory)))
     p = rail_defaults(N, S0)
     p.update(lateral_defaults())
     p["solver.dt"] = DT
@@ -350,7 +351,7 @@ def _head_references(t3, V, pos, P):
 def case_greens(tmp_path_factory):
     """One Green's function cache for the tests that run the one-car case at 5e-4 s (the same
     tables: computed once, some 60 s)."""
-    return tmp_path_factory.mktemp("case_greens")
+    return greens_cache(tmp_path_factory)
 
 
 def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypatch, case_greens):

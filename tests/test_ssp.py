@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_builds import greens_cache
 
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -68,7 +69,7 @@ def small_case():
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    cache = tmp_path_factory.mktemp("greens_cache")
+    cache = greens_cache(tmp_path_factory)
     mp = pytest.MonkeyPatch()
     mp.setenv("CURVEDRAIL_CACHE", str(cache))
     out = tmp_path_factory.mktemp("fmus")

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+from fmu_builds import greens_cache
 
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -39,7 +40,7 @@ def _case(radius, cant=0.0, roughness="none"):
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
     mp = pytest.MonkeyPatch()
-    mp.setenv("CURVEDRAIL_CACHE", str(tmp_path_factory.mktemp("greens_two_rails")))
+    mp.setenv("CURVEDRAIL_CACHE", str(greens_cache(tmp_path_factory)))
     yield
     mp.undo()
 
