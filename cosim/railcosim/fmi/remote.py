@@ -383,4 +383,4 @@ if __name__ == "__main__":       # the worker: python -m railcosim.fmi.remote FD
     _fd, _name, _path, _unzip = sys.argv[1:5]
     _serve(Connection(int(_fd)), _name, _path, _unzip or None)
     # A normal exit: the aborts at exit seen here (about 1 in 10 runs) were pythonfmu 0.7.0's
-    # write into freed memory at exit, which curvedrail_fmi prevents (tests/test_host_exit.py).
+    # write into freed memory at exit, which curvedrail_fmi prevents (tests/fmu/test_host_exit.py).

@@ -25,7 +25,7 @@ A tool that exchanges values during initialisation mode and lets all FMUs leave 
 gives the vehicle the rail's initialisation-mode outputs (u = 0) instead: the vehicle starts on the
 undeflected rail and the run begins with a drop of the size of the static rail deflection (4-5 mm
 on the metro track, the wheels leave the rail). Initial values for the vehicle's u_rail in the
-archive do not help there: libcosim overwrites them with the connected outputs (tests/test_ssp.py).
+archive do not help there: libcosim overwrites them with the connected outputs (tests/cosim/test_ssp.py).
 
 Coupling. The archive holds the explicit coupling (F, u, v). Run with a Jacobi fixed-step algorithm
 (libcosim's), it is unstable for this pair at steps of 1e-4 s and more (measured, 1-car case); the

@@ -8,7 +8,7 @@ f_ref = 1/dt up to 10 kHz (2 samples per record step), with the free rail's shea
 form above f_ref up to F_TAIL_HZ (moving_load_response's f_tail: the images of the shear kink's
 flat acceleration spectrum that any sampled record holds), taken at the record's times and passed
 through the second difference that defines the rail FMU's obs.a,
-(u_n - 2 u_{n-1} + u_{n-2}) / dt^2: the like-for-like comparison of tests/test_fidelity.py. With ``[observation] contact_patch_m``
+(u_n - 2 u_{n-1} + u_{n-2}) / dt^2: the like-for-like comparison of tests/fmu/test_fidelity.py. With ``[observation] contact_patch_m``
 the loads are spread over the patch as the rail FMU's observer sees them (moving.spread_over_patch).
 Results are cached by content beside the Green's function tables (CURVEDRAIL_CACHE).
 """
@@ -23,7 +23,7 @@ import numpy as np
 from .. import cases
 
 #: Highest reference bandwidth (Hz): above about 12 kHz the periodic-track solution loses accuracy
-#: (tests/test_fidelity.py's module docstring).
+#: (tests/fmu/test_fidelity.py's module docstring).
 F_REF_MAX_HZ = 10_000.0
 #: Upper frequency (Hz) of the reference's shear-wave content above f_ref: 1e5 and 4e5 give the
 #: same bands within 0.006 dB (the rail's damping, ωτ = 4 at 200 kHz, ends it).

@@ -18,7 +18,7 @@ def _plt():
 
 
 #: Highest 1/3-octave band (Hz) in which the rail's acceleration is verified against the exact
-#: solution (tests/test_fidelity.py); the spectrum plot shades the bands above it.
+#: solution (tests/fmu/test_fidelity.py); the spectrum plot shades the bands above it.
 VERIFIED_UP_TO_HZ = 2500.0
 
 #: Points drawn per line at most: the signals are decimated to their min/max envelope per pixel

@@ -28,7 +28,7 @@ the co-simulation's kHz rates) and bins its FFT band sums by whole bins; `phonom
 project supports 3.11. So this module builds on numpy.fft and scipy.signal only. The rectangular
 and Hann periodograms of the band levels are numpy.fft directly: importing scipy.signal costs
 about 0.9 s and 0.2 s more at the interpreter's exit, a tenth of the demo's whole job;
-`tests/test_spectra.py` checks them against scipy.signal.periodogram.
+`tests/cosim/test_spectra.py` checks them against scipy.signal.periodogram.
 """
 from __future__ import annotations
 

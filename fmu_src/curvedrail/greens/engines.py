@@ -109,7 +109,7 @@ class ExpTailConvolution(Convolution):
     on a few strong tails, least squares for the α; ``_fit_tails``). The fit error is reported in
     ``fit`` (largest pointwise error over the peak kernel value, and of the kernel sums over the
     largest sum; per kind of kernel for a table with both planes, which gets
-    TAIL_POLES_TWO_PLANES poles by default) and checked against :class:`Convolution` in tests/test_greens.py; if it exceeds
+    TAIL_POLES_TWO_PLANES poles by default) and checked against :class:`Convolution` in tests/core/test_greens.py; if it exceeds
     ``max_fit_error`` the tail is not used (plain convolution of the whole memory).
 
     Evaluation. The exponentials are extended back to lag 0, h[m] = r[m] + Re Σ_p β_p z_p^m with

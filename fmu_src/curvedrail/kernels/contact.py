@@ -2,7 +2,7 @@
 
 Self-contained on purpose (math, numpy, numba only): curvedrail.kernels imports it from a copy in
 the user cache named by its content. The numpy implementation in curvedrail.models.contact_track is the
-reference (the same iteration; tests/test_contact_form.py compares them).
+reference (the same iteration; tests/cosim/test_contact_form.py compares them).
 """
 import math
 

@@ -5,7 +5,7 @@ cache named by its content, so that numba's on-disk cache survives across proces
 extractions. The numpy code in curvedrail.greens (ExpTailConvolution.step, Observer.step) and
 curvedrail.models.track_model (TrackUnderTrain.interface, interface_ahead) is the reference: the
 arithmetic is the same, only the order of the sums differs
-(tests/test_rail_fmu.py::test_compiled_rail_steps_equal_the_numpy_code compares them). Each
+(tests/fmu/test_rail_fmu.py::test_compiled_rail_steps_equal_the_numpy_code compares them). Each
 receiver's rows are summed into a local array in one contiguous loop and added to the ring
 buffer once: 1.6 times faster than adding them element by element into the buffer.
 """

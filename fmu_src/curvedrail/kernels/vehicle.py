@@ -3,7 +3,7 @@
 Self-contained on purpose (math, numpy, numba only): curvedrail.kernels imports it from a copy in
 the user cache named by its content, so that numba's on-disk cache survives across processes
 and FMU extractions. The numpy implementation in curvedrail.vehicle is the reference: the
-arithmetic is the same, only the order of the sums differs (tests/test_vehicle.py compares them).
+arithmetic is the same, only the order of the sums differs (tests/core/test_vehicle.py compares them).
 """
 import math
 

@@ -35,7 +35,7 @@ second-order in dt for the coupling.  The Green's function table itself depends 
 frequency range ends at the Nyquist frequency 1/(2 dt); its kernel sum, the static
 compliance, converges at first order in dt in greens.py as of this writing: 5.363, 5.372,
 5.375, 5.377e-8 m/N for dt = 4e-4, 2e-4, 1e-4, 5e-5 s on the metro track), so the measured
-convergence of the whole model is what ``tests/test_monolithic.py`` reports.
+convergence of the whole model is what ``tests/core/test_monolithic.py`` reports.
 
 Undamped rail.  On the 6-car pass-by (24 wheels, dt = 1e-4 s) with the full ISO 3095 limit
 roughness and the paper's undamped rail, a ~1015 Hz oscillation (wheel on its Hertz spring

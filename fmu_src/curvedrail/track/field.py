@@ -166,7 +166,7 @@ def expm_fast(M: np.ndarray, theta: float = 0.5, order: int = 12) -> np.ndarray:
     precise integration method with as many squarings as the largest norm needs.
 
     Truncation error per step ≤ θ^{order+1}/(order+1)! (2e-14 for the defaults); agrees with
-    scipy.linalg.expm to round-off (tests/test_field.py) and is several times faster on stacks.
+    scipy.linalg.expm to round-off (tests/core/test_field.py) and is several times faster on stacks.
     """
     M = np.asarray(M)
     if M.ndim == 2:

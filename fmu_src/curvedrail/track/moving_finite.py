@@ -186,7 +186,7 @@ def _unit_load_solves(beam: FiniteBeam, x_r: float, s_grid, omega):
 
     Same assembly as FiniteBeam.displacements (its mesh, scaling and end conditions, via its
     _nodes/_assemble/_to_banded), with both right-hand sides in one banded solve so that the
-    element matrices are computed once (tests/test_moving_finite.py checks the equality).
+    element matrices are computed once (tests/core/test_moving_finite.py checks the equality).
     """
     import scipy.linalg
 

@@ -1,7 +1,7 @@
 """Verification of curvedrail.track.periodic (Floquet-Bloch receptance of the infinite periodic track).
 
 References: the closed-form infinite Timoshenko beam on a continuous Winkler foundation
-(tests/references.py, dispersion relation + residues), the Winkler estimate F beta/(2k), the
+(tests/helpers/references.py, dispersion relation + residues), the Winkler estimate F beta/(2k), the
 fork-supported single-bay modal 3x3 problem (pinned-pinned frequency), reciprocity, mirror
 symmetry in kappa, passivity and the power balance input = dissipation in the supports.
 The comparison with a long finite track (a second method) is in test_finite.py.

@@ -13,7 +13,7 @@ Tolerances: none. The co-simulation is deterministic (same inputs, same code, fl
 saved losslessly in .npz), so any difference would be a bug in the engine (a wrong parameter
 set, a point run twice with different tables, results crossed between points), not round-off.
 
-Run: PYTHONPATH=fmu_src:cosim pytest tests/test_sweep.py (about 1 min on 2 cores; builds FMUs).
+Run: PYTHONPATH=fmu_src:cosim pytest tests/cosim/test_sweep.py (about 1 min on 2 cores; builds FMUs).
 """
 import csv
 import json

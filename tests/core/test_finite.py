@@ -1,7 +1,7 @@
 """Verification of curvedrail.track.finite (dynamic-stiffness finite beams, Wittrick-Williams).
 
 References: the fork-supported span's sine-mode 3x3 eigenproblem per n (docs/physics.md, with the
-warping-inertia mass term derived in tests/references.py), Culver's (1967) closed form in its
+warping-inertia mass term derived in tests/helpers/references.py), Culver's (1967) closed form in its
 Euler-Bernoulli limit, the exact modal sine series of the receptance, reciprocity, mirror
 symmetry, passivity, and the infinite periodic track (a second method: Floquet-Bloch waves),
 with the number of bays chosen from independently computed Bloch multipliers.

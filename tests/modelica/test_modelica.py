@@ -55,7 +55,7 @@ from curvedrail.vehicle import TrainParams, VehicleIntegrator, VehicleModel, met
 if not hasattr(ca.MX, "__div__"):       # pymoca 0.12 calls the Python 2 name of '/'
     ca.MX.__div__ = ca.MX.__truediv__
 
-PACKAGE = Path(__file__).resolve().parents[1] / "modelica"
+PACKAGE = Path(__file__).resolve().parents[2] / "modelica"
 ROOT = PACKAGE / "CurvedRailCosim"
 MSL_STUB = """
 package Modelica "Stub of the unit types of the Modelica Standard Library used by CurvedRailCosim"

@@ -3,7 +3,7 @@
 
 References: the one-rail contact-form co-simulation (railcosim.jobs.contact_form) of the same case for
 the symmetric case (equal rails, no cant deficiency, the same roughness on both rails: each side of
-the car is then exactly the one-rail half vehicle, tests/test_vehicle_two_sided.py); the hand
+the car is then exactly the one-rail half vehicle, tests/core/test_vehicle_two_sided.py); the hand
 formula of the load transfer for the curve (docs/vehicle-two-sided.md: ΔQ_side = [a_nc Σ m h +
 a_n Σ m y] / (2 b0), the rigid vehicle's m a_nc h_cg / (2 b0) plus the suspension roll, solved by
 Cramer's rule as written out there).
@@ -175,7 +175,7 @@ def test_libcosim_runs_the_two_rail_archive_like_our_master(cache, tmp_path):
     # against our master's Jacobi run of the same FMUs, the curve without cant, 300 steps of
     # 1e-4 s: the contact forces on both rails equal within 1e-9 of their range (the same
     # arithmetic in another process; the contact form is well conditioned, as the one-rail
-    # archive's test in tests/test_contact_form.py). That the right rail carries the outer load
+    # archive's test in tests/cosim/test_contact_form.py). That the right rail carries the outer load
     # shows that libcosim applied the right rail's parameter set.
     from libcosim_host import run_ssp
     from railcosim.jobs.two_rails import ensure_fmus, write_ssp
@@ -211,7 +211,7 @@ def test_co_simulation_on_both_rails_against_the_monolithic_reference(cache, tmp
     # Issue 19: the co-simulation with both rails against the monolithic solver (curvedrail.
     # monolithic: the car in contact coordinates, vehicle2s.ContactCoordinates, and both rails'
     # Green's functions integrated together, the contact solved implicitly; no FMI, no master),
-    # within the one-rail targets (tests/test_contact_form.py: Gauss-Seidel 1 %, Jacobi 2 %):
+    # within the one-rail targets (tests/cosim/test_contact_form.py: Gauss-Seidel 1 %, Jacobi 2 %):
     # rms of the end-of-step contact force difference over t >= 0.1 s, all wheels of both rails,
     # in % of the rms dynamic force. Measured: 0.54 % and 1.62 % (one rail: 0.62 %, 1.86 %).
     case, ref = curve_rough
@@ -229,7 +229,7 @@ def test_co_simulation_on_both_rails_against_the_monolithic_reference(cache, tmp
 
 def _passing(t3, V, x, loads, load, resp, f_max):
     """The response at x the instant the loads (offset behind x, N) pass as they do: the middle
-    of moving_load_response's window (as tests/test_rail_fmu_lateral.py)."""
+    of moving_load_response's window (as tests/fmu/test_rail_fmu_lateral.py)."""
     from curvedrail.track.moving import moving_load_response
     m = max(abs(o) for o, _ in loads)
     r = moving_load_response(t3, V, x, list(loads) + [(-m - 1.0, 0.0), (m + 1.0, 0.0)], load=load, response=resp,
@@ -246,7 +246,7 @@ def test_both_rails_in_both_planes_carry_their_curving_forces(cache, tmp_path):
     # tables, half the cost of a curve; a_nc = -g sin(theta) = -0.65 m/s², the car leans onto the
     # lower, left rail). References: the forces by hand (ΣY = m a_nc over the car), and the head's
     # lateral displacement under each wheel at the end against the moving-load solution in both
-    # planes of that rail (the closed-form cell sum, tests/test_moving_lateral.py) for its static
+    # planes of that rail (the closed-form cell sum, tests/core/test_moving_lateral.py) for its static
     # vertical loads and lateral forces, within 1 % of the largest (the engine at 1e-3 s against
     # the reference cut at the same Nyquist frequency, 500 Hz; the contact forces' dynamic part,
     # 0.3 % of them, is left out of the reference; measured 0.48 %).

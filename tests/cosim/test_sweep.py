@@ -1,4 +1,4 @@
-"""Runs the sweep tests (tests/sweep_cases.py) in a pytest process of their own.
+"""Runs the sweep tests (tests/cosim/sweep_cases.py) in a pytest process of their own.
 
 The sweep starts a Dask client, whose threads live in the test process. With pythonfmu FMUs
 loaded in the same process by the other test files, that combination has crashed the process
@@ -15,7 +15,7 @@ def test_sweep_cases_in_their_own_process():
     here = Path(__file__).parent
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                            str(here / "sweep_cases.py")], capture_output=True, text=True, timeout=1200,
-                          cwd=str(here.parent))
+                          cwd=str(here.parents[1]))
     tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-40:])
     assert proc.returncode == 0, tail
     assert " passed" in tail and " failed" not in tail, tail

@@ -1,7 +1,7 @@
 """Verification of curvedrail.track.field (field matrix, transfer matrices, support matrix) and of the
 parameter objects (validation, support models).
 
-References: hand-written matrices of docs/physics.md (tests/references.py), the Hamiltonian
+References: hand-written matrices of docs/physics.md (tests/helpers/references.py), the Hamiltonian
 (reciprocity) structure of the equations, scipy.linalg.expm as a second method, closed forms for
 the Zener loss factor and the 2-dof double-layer support.
 """

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
 TOP = ("fmu_src/", "cosim/", "tests/", "bench/", "examples/", "docs/", "modelica/", ".ci/")
 # paths that are written by a run, not shipped (the docs name them as outputs)

@@ -11,7 +11,7 @@ References, independent of the contact form's code:
 
 Case: one trailer car at 50 km/h over the metro track, EN ISO 3095 limit roughness (seed 1), the
 front wheel 2 m before the observation point: the whole car passes it (1.96 s to the last wheel
-10 m past it, 19 600 steps of 1e-4 s). Run: PYTHONPATH=fmu_src:cosim pytest tests/test_contact_form.py
+10 m past it, 19 600 steps of 1e-4 s). Run: PYTHONPATH=fmu_src:cosim pytest tests/cosim/test_contact_form.py
 """
 from pathlib import Path
 
@@ -36,7 +36,7 @@ from railcosim.cases import default_duration  # noqa: E402
 from libcosim_host import run_ssp  # noqa: E402
 
 DT = 1e-4
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plain_fmpy.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "plain_fmpy.py"
 
 
 def _case(roughness=None, front=-2.0, dt=DT):

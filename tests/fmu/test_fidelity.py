@@ -301,7 +301,7 @@ def test_smooth_rail_contact_force_converged_in_the_time_step():
     import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
     import contact_convergence as cc
 
     a = cc.run(16, 1e-4, 0.02, 0.3, 1.2, window=0.0)

@@ -7,7 +7,7 @@ core's frequency-domain moving-load solution (curvedrail.track.moving, no lattic
 core's TrackUnderTrain stepped directly, linearity, fmpy's model-description validator and a
 second FMI master (libcosim, C++).
 
-Known error of the time-domain engine (tests/test_greens.py): the kernels' frequency integral
+Known error of the time-domain engine (tests/core/test_greens.py): the kernels' frequency integral
 stops at the Nyquist frequency of dt, -0.3..-0.44 % on this track at dt = 5e-4 s; the FMU
 defaults truncate the kernels' memory and prune pairs at solver.tol = 1e-3 of the self-kernel's
 static sum (at most 0.1 % per kernel, 3 kernels per wheel here). Tolerances are set from these.
@@ -559,7 +559,7 @@ def test_percent_in_a_log_message_does_not_crash_the_host(fmu, tmp_path, params)
     # test session do, conftest.py), prints the messages and exits normally: the exit code
     # covers the interpreter's finalisation too. (Earlier aborts at that exit, 2 of about 60
     # runs, were pythonfmu's write into freed memory at exit, fixed in curvedrail_fmi:
-    # tests/test_host_exit.py.)
+    # tests/fmu/test_host_exit.py.)
     pct = tmp_path / "cache%s%n%d"
     V = 0.9 * params["speed"]
     TrackUnderTrain(dict(params, speed=V), N_WHEELS, cache_dirs=[pct])
@@ -651,7 +651,7 @@ def test_eccentric_contact_roll_outputs_equal_the_core(cache_dir, params, tmp_pa
     # With lateral contact offsets the FMU is built with phi[i] outputs; through fmpy it must give
     # the core TrackUnderTrain's contact displacements and twists bit for bit (same tables, same
     # arithmetic), and the twist must be the large, offset-driven one (the core's own physics is
-    # checked against the receptances in tests/test_greens.py).
+    # checked against the receptances in tests/core/test_greens.py).
     from railcosim.fmus.build import build_rail_fmu
 
     p = dict(params)

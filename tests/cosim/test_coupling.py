@@ -9,7 +9,7 @@ References, independent of the master and the FMUs:
 * for the pass-by, the car length over the speed and the wheel passage times from the car
   geometry (CarParams), not from the simulation.
 
-Run: PYTHONPATH=fmu_src:cosim pytest tests/test_coupling.py (about 1 min; builds the FMUs).
+Run: PYTHONPATH=fmu_src:cosim pytest tests/cosim/test_coupling.py (about 1 min; builds the FMUs).
 """
 import json
 import math

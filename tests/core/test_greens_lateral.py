@@ -2,7 +2,7 @@
 ``track3d`` and a vertical and a lateral channel per wheel, stepped by ExpTailConvolution (what the
 rail FMU steps), against the frequency-domain moving-load solution in both planes
 (moving_load_response on the lateral.Track3D: the closed-form cell sum, no lattice, no kernels;
-itself checked in tests/test_moving_lateral.py), and the out-of-plane kernels as the heights-0 limit.
+itself checked in tests/core/test_moving_lateral.py), and the out-of-plane kernels as the heights-0 limit.
 """
 import numpy as np
 import pytest

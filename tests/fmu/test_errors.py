@@ -15,7 +15,7 @@ from curvedrail import ConvergenceError, CurvedRailError, ParameterError
 from curvedrail import _validate
 from curvedrail.vehicle import VehicleModel
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_one_hierarchy_everywhere():

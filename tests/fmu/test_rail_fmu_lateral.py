@@ -8,7 +8,7 @@ moving on the lateral.Track3D: the closed-form cell sum, no lattice, no kernels;
 test_moving_lateral.py), TrackUnderTrain stepped directly (the FMU adds only plumbing), and the
 interface model's own definition (u at the end of the next step = u_free + C F). Known error of the
 engine at 5e-4 s: the kernels' frequency integral stops at the Nyquist frequency (1 kHz),
--0.3..-0.45 % of the vertical deflection (tests/test_rail_fmu.py) and of the same order for the
+-0.3..-0.45 % of the vertical deflection (tests/fmu/test_rail_fmu.py) and of the same order for the
 lateral; the truncation at solver.tol = 1e-3 adds at most 0.1 % per kernel.
 """
 import numpy as np
@@ -357,7 +357,7 @@ def case_greens(tmp_path_factory):
 def test_a_case_with_the_rail_in_both_planes_runs_end_to_end(tmp_path, monkeypatch, case_greens):
     # `[fmu] lateral = true` on the metro case (one car, 5e-4 s, 0.2 s, Gauss-Seidel): the
     # master records uy[i] and phi[i]; the rail's Fy[i] start at the quasi-static curving forces
-    # Y_i = Q_i a_nc / g (a_nc = V²/R = 0.482 m/s² without cant, tests/test_curving.py), and the
+    # Y_i = Q_i a_nc / g (a_nc = V²/R = 0.482 m/s² without cant, tests/core/test_curving.py), and the
     # lateral head displacement under each wheel at the end equals the moving-load solution in
     # both planes for those forces and the static vertical loads (their cross term) within 1 %
     # of the largest (the Nyquist truncation at 5e-4 s, as test_engine_in_both_planes...; the

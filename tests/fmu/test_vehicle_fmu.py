@@ -29,7 +29,7 @@ from curvedrail.vehicle import TrainParams, VehicleIntegrator, VehicleModel, met
 N_CARS, N = 1, 4
 PARAMS = {"roughness.type": 1, "roughness.seed": 7, "roughness.length": 50.0, "s_front": 3.0}
 OK, DISCARD = 0, 2
-SCRIPT = Path(__file__).resolve().parents[1] / "fmu_src" / "MetroTrain.py"
+SCRIPT = Path(__file__).resolve().parents[2] / "fmu_src" / "MetroTrain.py"
 
 
 @pytest.fixture(scope="module")
