@@ -103,10 +103,10 @@ def _end_conditions():
 
 def _element(label: str) -> tuple:
     return (Key("model", STRING, lambda: tuple(sorted(P.PAD_MODELS))),
-            Key("k_N_per_m", NUMBER, core=f"{label}.k_N_per_m", limits=(None, 1e12)),
-            Key("c_Ns_per_m", NUMBER, core=f"{label}.c_Ns_per_m", limits=(None, 1e8)),
+            Key("k_N_per_m", NUMBER, core=f"{label}.k", limits=(None, 1e12)),
+            Key("c_Ns_per_m", NUMBER, core=f"{label}.c", limits=(None, 1e8)),
             Key("eta_max", NUMBER, core=f"{label}.eta_max"),
-            Key("f_peak_Hz", NUMBER, core=f"{label}.f_peak_Hz", limits=(1e-3, 1e5)),
+            Key("f_peak_Hz", NUMBER, core=f"{label}.f_peak", limits=(1e-3, 1e5)),
             Key("eta", NUMBER, core=f"{label}.eta"))
 
 
@@ -116,38 +116,38 @@ CASE_KEYS: dict = {
          Key("train", TABLE), Key("roughness", TABLE), Key("observation", TABLE), Key("simulation", TABLE),
          Key("coupling", TABLE), Key("moving_load", TABLE), Key("sweep", TABLE, walk=False), Key("fmu", TABLE)),
     "track": (Key("kind", STRING, ("periodic", "finite")), Key("rail", (STRING, TABLE), core="track.rail"),
-              Key("spacing_m", NUMBER, core="track.spacing_m", limits=(0.05, 100.0)),
+              Key("spacing_m", NUMBER, core="track.spacing", limits=(0.05, 100.0)),
               Key("radius_m", (NUMBER, STRING), ("inf", "straight"), core="track.radius_m", inf_ok=True),
               Key("rail_loss_factor", NUMBER, core="rail.loss_factor"),
-              Key("rail_loss_frequency_Hz", NUMBER, core="rail.loss_frequency_Hz", limits=(1.0, 1e5)),
+              Key("rail_loss_frequency_Hz", NUMBER, core="rail.loss_frequency", limits=(1.0, 1e5)),
               Key("support", TABLE), Key("length_m", NUMBER, core="beam.length_m", limits=(None, 1e4)),
               Key("left", STRING, _end_conditions, core="beam.left"),
               Key("right", STRING, _end_conditions, core="beam.right"),
               Key("cant_m", NUMBER, limits=(-0.3, 0.3)), Key("rail_distance_m", NUMBER, limits=(0.5, 2.5)),
               Key("rails", INTEGER)),                      # 1 or 2: railcosim.jobs.two_rails
-    "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E_Pa", limits=(1e8, 1e13)), Key("nu", NUMBER, core="rail.nu"),
-                   Key("rho_kg_per_m3", NUMBER, core="rail.rho_kg_per_m3", limits=(10.0, 1e5)),
-                   Key("A_m2", NUMBER, core="rail.A_m2", limits=(1e-5, 50.0)),
-                   Key("I_m4", NUMBER, core="rail.I_m4", limits=(1e-9, 1e3)),
-                   Key("I_lat_m4", NUMBER, core="rail.I_lat_m4", limits=(1e-9, 1e3)),
-                   Key("J_m4", NUMBER, core="rail.J_m4", limits=(1e-10, 1e3)),
-                   Key("I_w_m6", NUMBER, core="rail.I_w_m6", limits=(None, 1e3)),
+    "track.rail": (Key("name", STRING), Key("E_Pa", NUMBER, core="rail.E", limits=(1e8, 1e13)), Key("nu", NUMBER, core="rail.nu"),
+                   Key("rho_kg_per_m3", NUMBER, core="rail.rho", limits=(10.0, 1e5)),
+                   Key("A_m2", NUMBER, core="rail.A", limits=(1e-5, 50.0)),
+                   Key("I_m4", NUMBER, core="rail.I", limits=(1e-9, 1e3)),
+                   Key("I_lat_m4", NUMBER, core="rail.I_lat", limits=(1e-9, 1e3)),
+                   Key("J_m4", NUMBER, core="rail.J", limits=(1e-10, 1e3)),
+                   Key("I_w_m6", NUMBER, core="rail.I_w", limits=(None, 1e3)),
                    Key("shear_coef", NUMBER, core="rail.shear_coef", limits=(0.1, None)),
-                   Key("e_sc_m", NUMBER, core="rail.e_sc_m", limits=(-1.0, 1.0)),
-                   Key("I_p_m4", NUMBER, core="rail.I_p_m4", limits=(1e-9, 1e3)), Key("warping_inertia", BOOL),
+                   Key("e_sc_m", NUMBER, core="rail.e_sc", limits=(-1.0, 1.0)),
+                   Key("I_p_m4", NUMBER, core="rail.I_p", limits=(1e-9, 1e3)), Key("warping_inertia", BOOL),
                    Key("lateral_shear_coef", NUMBER, core="rail.lateral_shear_coef"),
-                   Key("head_height_m", NUMBER, core="rail.head_height_m"),
-                   Key("foot_height_m", NUMBER, core="rail.foot_height_m")),
+                   Key("head_height_m", NUMBER, core="rail.head_height"),
+                   Key("foot_height_m", NUMBER, core="rail.foot_height")),
     "track.support": (Key("type", STRING, ("direct_fixation", "double_layer")),
-                      Key("pad_width_m", NUMBER, core="support.pad_width_m", limits=(None, 1.0)),
-                      Key("sleeper_mass_kg", NUMBER, core="support.sleeper_mass_kg", limits=(None, 1e5)),
+                      Key("pad_width_m", NUMBER, core="pad.width", limits=(None, 1.0)),
+                      Key("sleeper_mass_kg", NUMBER, core="sleeper.mass", limits=(None, 1e5)),
                       Key("pad", TABLE), Key("ballast", TABLE),
-                      Key("lateral_k_N_per_m", NUMBER, core="lateral.k_N_per_m"),
-                      Key("lateral_c_Ns_per_m", NUMBER, core="lateral.c_Ns_per_m"),
-                      Key("longitudinal_k_N_per_m", NUMBER, core="longitudinal.k_N_per_m"),
-                      Key("longitudinal_c_Ns_per_m", NUMBER, core="longitudinal.c_Ns_per_m"),
-                      Key("lateral_ballast_k_N_per_m", NUMBER, core="lateral_ballast.k_N_per_m"),
-                      Key("lateral_ballast_c_Ns_per_m", NUMBER, core="lateral_ballast.c_Ns_per_m")),
+                      Key("lateral_k_N_per_m", NUMBER, core="lateral.k"),
+                      Key("lateral_c_Ns_per_m", NUMBER, core="lateral.c"),
+                      Key("longitudinal_k_N_per_m", NUMBER, core="longitudinal.k"),
+                      Key("longitudinal_c_Ns_per_m", NUMBER, core="longitudinal.c"),
+                      Key("lateral_ballast_k_N_per_m", NUMBER, core="lateral_ballast.k"),
+                      Key("lateral_ballast_c_Ns_per_m", NUMBER, core="lateral_ballast.c")),
     "track.support.pad": _element("pad"),
     "track.support.ballast": _element("ballast"),
     "receptance": (Key("f_min_Hz", NUMBER), Key("f_max_Hz", NUMBER), Key("n_frequencies", INTEGER),
@@ -156,15 +156,15 @@ CASE_KEYS: dict = {
     "train": (Key("cars", STRING), Key("axle_load_N", NUMBER, core="axle_load_N", limits=(None, 1e6)),
               Key("speed_m_per_s", NUMBER, core=("speed", "speed_m_per_s"), limits=(None, 150.0)),
               Key("front_position_m", NUMBER, core="s_front"),
-              Key("contact_offset_m", NUMBER, core="wheel.e[1]_m"), Key("roll", TABLE)),
+              Key("contact_offset_m", NUMBER, core="wheel.e[1]"), Key("roll", TABLE)),
     "train.roll": lambda: tuple(Key(k, NUMBER) for k in _roll_keys()),   # curvedrail.models.two_rail_train.ROLL_CASE_KEYS
     "roughness": (Key("type", STRING, _roughness_types), Key("seed", INTEGER, core="roughness.seed"),
                   Key("scale", NUMBER, core="roughness.scale", limits=(None, 100.0)), Key("length_m", NUMBER, core="roughness.length"),
                   Key("dx_m", NUMBER, core="roughness.dx"), Key("fra_class", INTEGER, core="roughness.fra_class"),
                   Key("file", STRING, core="roughness.file"),
                   Key("rails", STRING, ("same", "independent"))),     # two rails: railcosim.jobs.two_rails
-    "observation": (Key("position_m", NUMBER, core="obs.s_m"),
-                    Key("contact_patch_m", NUMBER, core="obs.contact_patch_m")),
+    "observation": (Key("position_m", NUMBER, core="obs.s"),
+                    Key("contact_patch_m", NUMBER, core="obs.contact_patch")),
     "simulation": (Key("dt_s", NUMBER), Key("substeps", INTEGER, core="simulation.substeps"),
                    Key("duration_s", NUMBER), Key("algorithm", STRING, _algorithms), Key("tol", NUMBER),
                    Key("interface", BOOL), Key("record_every", INTEGER)),
@@ -294,7 +294,7 @@ def core_names(tables=None) -> dict[str, str]:
 @contextlib.contextmanager
 def case_names(*tables, extra: dict | None = None):
     """Re-raise a core ParameterError under the case-file name of the value it names (the core
-    names it as in its own objects, e.g. ``rail.E_Pa`` -> ``[track.rail] E_Pa``), looking the
+    names it by its FMI name, e.g. ``rail.E`` -> ``[track.rail] E_Pa``), looking the
     names up among the keys of ``tables`` (top-level table names; all if none) and ``extra``."""
     try:
         yield

@@ -52,20 +52,20 @@ class RailSection:
     def __post_init__(self):
         s = object.__setattr__
         s(self, "loss_factor", v.in_range("rail.loss_factor", self.loss_factor, 0.0, 1.0))
-        s(self, "loss_frequency", v.positive("rail.loss_frequency_Hz", self.loss_frequency))
-        s(self, "E", v.positive("rail.E_Pa", self.E))
+        s(self, "loss_frequency", v.positive("rail.loss_frequency", self.loss_frequency))
+        s(self, "E", v.positive("rail.E", self.E))
         s(self, "nu", v.in_range("rail.nu", self.nu, -1.0, 0.5, lo_open=True, hi_open=True))
-        s(self, "rho", v.positive("rail.rho_kg_per_m3", self.rho))
-        s(self, "A", v.positive("rail.A_m2", self.A))
-        s(self, "I", v.positive("rail.I_m4", self.I))
-        s(self, "I_lat", v.positive("rail.I_lat_m4", self.I_lat))
-        s(self, "J", v.positive("rail.J_m4", self.J))
-        s(self, "I_w", v.nonnegative("rail.I_w_m6", self.I_w))
+        s(self, "rho", v.positive("rail.rho", self.rho))
+        s(self, "A", v.positive("rail.A", self.A))
+        s(self, "I", v.positive("rail.I", self.I))
+        s(self, "I_lat", v.positive("rail.I_lat", self.I_lat))
+        s(self, "J", v.positive("rail.J", self.J))
+        s(self, "I_w", v.nonnegative("rail.I_w", self.I_w))
         s(self, "shear_coef", v.in_range("rail.shear_coef", self.shear_coef, 0.0, 1.0, lo_open=True))
-        s(self, "e_sc", v.finite("rail.e_sc_m", self.e_sc))
+        s(self, "e_sc", v.finite("rail.e_sc", self.e_sc))
         if self.I_p is None:
             s(self, "I_p", self.I + self.I_lat + self.A * self.e_sc**2)
-        s(self, "I_p", v.positive("rail.I_p_m4", self.I_p))
+        s(self, "I_p", v.positive("rail.I_p", self.I_p))
 
     @property
     def G(self) -> float:
@@ -108,6 +108,12 @@ CHN60 = RailSection(
 # --------------------------------------------------------------------------------------------
 # Resilient elements (pads, ballast): complex stiffness k*(omega)
 # --------------------------------------------------------------------------------------------
+def _element_name(label: str, field: str) -> str:
+    """The FMU parameter an element's value is in messages: label.field ('pad.k'), or the label
+    as a template ('support.lateral_{}' -> 'support.lateral_k')."""
+    return label.format(field) if "{}" in label else f"{label}.{field}"
+
+
 @dataclass(frozen=True)
 class Kelvin:
     """Spring k (N/m) in parallel with a dashpot c (N·s/m): k* = k + i ω c. Causal."""
@@ -118,8 +124,8 @@ class Kelvin:
     causal = True
 
     def __post_init__(self):
-        object.__setattr__(self, "k", v.positive(f"{self.label}.k_N_per_m", self.k))
-        object.__setattr__(self, "c", v.nonnegative(f"{self.label}.c_Ns_per_m", self.c))
+        object.__setattr__(self, "k", v.positive(_element_name(self.label, "k"), self.k))
+        object.__setattr__(self, "c", v.nonnegative(_element_name(self.label, "c"), self.c))
 
     def stiffness(self, omega):
         """Complex stiffness at circular frequency omega (rad/s)."""
@@ -145,9 +151,9 @@ class Zener:
     causal = True
 
     def __post_init__(self):
-        object.__setattr__(self, "k", v.positive(f"{self.label}.k_N_per_m", self.k))
-        object.__setattr__(self, "eta_max", v.in_range(f"{self.label}.eta_max", self.eta_max, 0.0, 10.0, lo_open=True))
-        object.__setattr__(self, "f_peak", v.positive(f"{self.label}.f_peak_Hz", self.f_peak))
+        object.__setattr__(self, "k", v.positive(_element_name(self.label, "k"), self.k))
+        object.__setattr__(self, "eta_max", v.in_range(_element_name(self.label, "eta_max"), self.eta_max, 0.0, 10.0, lo_open=True))
+        object.__setattr__(self, "f_peak", v.positive(_element_name(self.label, "f_peak"), self.f_peak))
 
     @property
     def ratio(self) -> float:
@@ -178,8 +184,8 @@ class Hysteretic:
     causal = False
 
     def __post_init__(self):
-        object.__setattr__(self, "k", v.positive(f"{self.label}.k_N_per_m", self.k))
-        object.__setattr__(self, "eta", v.in_range(f"{self.label}.eta", self.eta, 0.0, 10.0))
+        object.__setattr__(self, "k", v.positive(_element_name(self.label, "k"), self.k))
+        object.__setattr__(self, "eta", v.in_range(_element_name(self.label, "eta"), self.eta, 0.0, 10.0))
 
     def stiffness(self, omega):
         w = np.asarray(omega, dtype=float)
@@ -207,7 +213,7 @@ class DirectFixation:
     pad_width: float = 0.15
 
     def __post_init__(self):
-        object.__setattr__(self, "pad_width", v.nonnegative("support.pad_width_m", self.pad_width))
+        object.__setattr__(self, "pad_width", v.nonnegative("pad.width", self.pad_width))
 
     @property
     def causal(self) -> bool:
@@ -239,8 +245,8 @@ class DoubleLayer:
     pad_width: float = 0.15
 
     def __post_init__(self):
-        object.__setattr__(self, "sleeper_mass", v.positive("support.sleeper_mass_kg", self.sleeper_mass))
-        object.__setattr__(self, "pad_width", v.nonnegative("support.pad_width_m", self.pad_width))
+        object.__setattr__(self, "sleeper_mass", v.positive("sleeper.mass", self.sleeper_mass))
+        object.__setattr__(self, "pad_width", v.nonnegative("pad.width", self.pad_width))
 
     @property
     def causal(self) -> bool:
@@ -276,7 +282,7 @@ class Track:
     radius: float = math.inf
 
     def __post_init__(self):
-        object.__setattr__(self, "spacing", v.positive("track.spacing_m", self.spacing))
+        object.__setattr__(self, "spacing", v.positive("track.spacing", self.spacing))
         r = float(self.radius)
         if math.isnan(r) or r == 0.0 or (math.isfinite(r) and abs(r) < 1.0 * self.spacing):
             raise v.ParameterError(

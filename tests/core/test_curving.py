@@ -36,9 +36,9 @@ def test_balance_cant_and_the_metro_figure():
 
 
 def test_bad_curving_input_is_named():
-    with pytest.raises(ParameterError, match="track.rail_distance_m"):
+    with pytest.raises(ParameterError, match=r"track\.rail_distance = "):
         non_compensated_acceleration(10.0, 400.0, 0.0, 0.0)
-    with pytest.raises(ParameterError, match="track.cant_m"):
+    with pytest.raises(ParameterError, match=r"track\.cant = "):
         non_compensated_acceleration(10.0, 400.0, float("nan"))
 
 

@@ -238,9 +238,11 @@ def _raises(fn, *names):
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
 def test_bad_stiffness_raises(bad):
-    _raises(lambda: Kelvin(bad), "k_N_per_m", repr(bad))
-    _raises(lambda: Zener(bad, 0.3, 100.0), "k_N_per_m", repr(bad))
-    _raises(lambda: Hysteretic(bad, 0.1), "k_N_per_m", repr(bad))
+    # messages name the FMU parameter (docs/code.md: one name per parameter), here pad.k
+    _raises(lambda: Kelvin(bad), "pad.k = ", repr(bad))
+    _raises(lambda: Zener(bad, 0.3, 100.0), "pad.k = ", repr(bad))
+    _raises(lambda: Hysteretic(bad, 0.1), "pad.k = ", repr(bad))
+    _raises(lambda: Kelvin(bad, 0.0, "support.lateral_{}"), "support.lateral_k = ", repr(bad))
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.6, float("nan")])
@@ -255,20 +257,18 @@ def test_bad_radius_raises(bad):
 
 def test_nan_anywhere_in_parameters_raises():
     nan = float("nan")
-    for attr, name in (("E", "E_Pa"), ("nu", "nu"), ("rho", "rho"), ("A", "A_m2"), ("I", "I_m4"),
-                       ("I_lat", "I_lat"), ("J", "J_m4"), ("I_w", "I_w"), ("shear_coef", "shear_coef"),
-                       ("e_sc", "e_sc"), ("I_p", "I_p")):
-        _raises(lambda: replace(CHN60, **{attr: nan}), name, "nan")
-    _raises(lambda: Kelvin(4e6, nan), "c_Ns_per_m", "nan")
-    _raises(lambda: Kelvin(4e6, -1.0), "c_Ns_per_m", "-1.0")
+    for attr in ("E", "nu", "rho", "A", "I", "I_lat", "J", "I_w", "shear_coef", "e_sc", "I_p"):
+        _raises(lambda: replace(CHN60, **{attr: nan}), f"rail.{attr} = ", "nan")     # the FMU's names
+    _raises(lambda: Kelvin(4e6, nan), "pad.c = ", "nan")
+    _raises(lambda: Kelvin(4e6, -1.0), "pad.c = ", "-1.0")
     _raises(lambda: Zener(4e6, nan, 100.0), "eta_max", "nan")
     _raises(lambda: Zener(4e6, 0.3, 0.0), "f_peak", "0.0")
     _raises(lambda: Hysteretic(4e6, nan), "eta", "nan")
-    _raises(lambda: DirectFixation(Kelvin(4e6), pad_width=nan), "pad_width", "nan")
-    _raises(lambda: DoubleLayer(Kelvin(4e6), 0.0, Kelvin(6e7)), "sleeper_mass", "0.0")
-    _raises(lambda: DoubleLayer(Kelvin(4e6), nan, Kelvin(6e7)), "sleeper_mass", "nan")
+    _raises(lambda: DirectFixation(Kelvin(4e6), pad_width=nan), "pad.width = ", "nan")
+    _raises(lambda: DoubleLayer(Kelvin(4e6), 0.0, Kelvin(6e7)), "sleeper.mass = ", "0.0")
+    _raises(lambda: DoubleLayer(Kelvin(4e6), nan, Kelvin(6e7)), "sleeper.mass = ", "nan")
     _raises(lambda: replace(CHN60, shear_coef=1.5), "shear_coef", "1.5")
-    _raises(lambda: replace(CHN60, E=-2e11), "E_Pa", "-2")
+    _raises(lambda: replace(CHN60, E=-2e11), "rail.E = ", "-2")
 
 
 def test_rail_damping_is_kelvin_voigt_with_the_given_loss_factor():

@@ -441,6 +441,8 @@ def test_repeated_instantiate_free_does_not_grow_memory(md, unzipped):
     ({"speed": 0.0}, {}, "speed"),
     ({"wheel.s0[3]": -2.0}, {}, "wheel.s0[3]"),      # behind wheel 2 at -2.2: out of order
     ({"rail.E": float("nan")}, {}, "rail.E"),
+    ({"pad.width": -0.1}, {}, "pad.width"),
+    ({"solver.dt": 0.0}, {}, "solver.dt"),
     ({}, {"support.type": 7}, "support.type"),
 ])
 def test_invalid_parameter_is_fatal_and_named(md, unzipped, reals, ints, name):
@@ -448,7 +450,7 @@ def test_invalid_parameter_is_fatal_and_named(md, unzipped, reals, ints, name):
     status = _status_of(lambda: r.init(reals, ints))
     assert status == FATAL
     errors = r.logger.text(status=3) + r.logger.text(status=4)
-    assert name in errors and "invalid" in errors, r.logger.messages
+    assert f"{name} = " in errors and "invalid" in errors, r.logger.messages   # the FMI name, as set
     r.s.freeInstance()
 
 

@@ -11,6 +11,8 @@ engine at 5e-4 s: the kernels' frequency integral stops at the Nyquist frequency
 -0.3..-0.45 % of the vertical deflection (tests/fmu/test_rail_fmu.py) and of the same order for the
 lateral; the truncation at solver.tol = 1e-3 adds at most 0.1 % per kernel.
 """
+import re
+
 import numpy as np
 import pytest
 from fmu_builds import greens_cache
@@ -501,3 +503,19 @@ def test_the_lateral_observation_point_against_the_moving_load_solution(params):
     assert err < 1e-2
     a = (got[2:, 0] - 2 * got[1:-1, 0] + got[:-2, 0]) / tr.dt**2   # round-off: 1e-18 m / dt² = 4e-12 m/s²
     assert np.abs(got[2:, 2] - a).max() < 1e-9 * max(1.0, np.abs(a).max())
+
+
+@pytest.mark.parametrize("name, value", [("support.lateral_k", -1.0), ("support.longitudinal_c", float("nan")),
+                                         ("ballast.lateral_k", 0.0), ("rail.head_height", float("inf")),
+                                         ("rail.lateral_shear_coef", 0.0)])
+def test_bad_lateral_parameters_are_named_as_the_fmu_calls_them(name, value):
+    # The messages of the model behind the rail FMU's lateral parameters name the FMI variable the
+    # user set (docs/code.md: one name per parameter), not the core's field or a case-file key.
+    from curvedrail import ParameterError
+    from curvedrail.models.track_model import track3d_from_parameters
+    p = rail_defaults(N, S0)
+    double = name.startswith("ballast.")
+    p.update(lateral_defaults(double_layer=double), **({"support.type": 1} if double else {}))
+    p[name] = value
+    with pytest.raises(ParameterError, match=rf"^{re.escape(name)} = "):
+        track3d_from_parameters(p)

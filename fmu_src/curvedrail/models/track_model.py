@@ -102,11 +102,11 @@ def track3d_from_parameters(p: dict):
 
     track = track_from_parameters(p)
     sec = LateralSection(p["rail.lateral_shear_coef"], p["rail.head_height"], p["rail.foot_height"], track.rail.e_sc)
-    ballast = (Kelvin(p["ballast.lateral_k"], p["ballast.lateral_c"], "ballast.lateral")
+    ballast = (Kelvin(p["ballast.lateral_k"], p["ballast.lateral_c"], "ballast.lateral_{}")
                if isinstance(track.support, DoubleLayer) else None)
-    return Track3D(track, sec, LateralSupport(Kelvin(p["support.lateral_k"], p["support.lateral_c"], "support.lateral"),
+    return Track3D(track, sec, LateralSupport(Kelvin(p["support.lateral_k"], p["support.lateral_c"], "support.lateral_{}"),
                                               Kelvin(p["support.longitudinal_k"], p["support.longitudinal_c"],
-                                                     "support.longitudinal"), ballast))
+                                                     "support.longitudinal_{}"), ballast))
 
 
 def rail_defaults(n_wheels: int, wheel_positions=None) -> dict:
@@ -152,7 +152,7 @@ def track_from_parameters(p: dict) -> Track:
         support = DoubleLayer(pad, p["sleeper.mass"], Kelvin(p["ballast.k"], p["ballast.c"], "ballast"), p["pad.width"])
     else:
         raise v.ParameterError(f"support.type = {kind!r} is invalid: must be 0 (direct fixation) or 1 (double layer)")
-    kappa = v.finite("track.curvature_per_m", p["track.curvature"])
+    kappa = v.finite("track.curvature", p["track.curvature"])
     radius = math.inf if kappa == 0.0 else 1.0 / kappa
     return Track(rail, support, p["track.spacing"], radius)
 
@@ -160,12 +160,12 @@ def track_from_parameters(p: dict) -> Track:
 def wheel_offsets_from(p: dict, n: int) -> np.ndarray:
     """wheel.e[1..n]: lateral offset of each contact point from the shear centre (m, positive
     towards the centre of curvature); |e| must stay within the rail head (< 0.05 m)."""
-    return np.array([v.in_range(f"wheel.e[{i}]_m", p.get(f"wheel.e[{i}]", 0.0), -0.05, 0.05) for i in range(1, n + 1)])
+    return np.array([v.in_range(f"wheel.e[{i}]", p.get(f"wheel.e[{i}]", 0.0), -0.05, 0.05) for i in range(1, n + 1)])
 
 
 def wheel_positions_from(p: dict, n: int) -> np.ndarray:
     """wheel.s0[1..n]; wheel 1 in front: positions must strictly decrease."""
-    s = np.array([v.finite(f"wheel.s0[{i}]_m", p[f"wheel.s0[{i}]"]) for i in range(1, n + 1)])
+    s = np.array([v.finite(f"wheel.s0[{i}]", p[f"wheel.s0[{i}]"]) for i in range(1, n + 1)])
     for i in range(1, n):
         if not s[i] < s[i - 1]:
             raise v.ParameterError(f"wheel.s0[{i + 1}] = {s[i]!r} is invalid: wheels are numbered from the front, "
@@ -197,18 +197,18 @@ class TrackUnderTrain:
         self.n = int(n_wheels)
         self.lateral = bool(int(p.get("lateral", 0)))
         self.track = track_from_parameters(p)
-        self.speed = v.positive("speed_m_per_s", p["speed"])
+        self.speed = v.positive("speed", p["speed"])
         self.s0 = wheel_positions_from(p, self.n)
         self.e = wheel_offsets_from(p, self.n)
         offsets = self.e if np.any(self.e != 0.0) else None
-        self.x_obs = v.finite("obs.s_m", p["obs.s"])
-        dt = v.positive("solver.dt_s", p["solver.dt"])
+        self.x_obs = v.finite("obs.s", p["obs.s"])
+        dt = v.positive("solver.dt", p["solver.dt"])
         tol = v.in_range("solver.tol", p["solver.tol"], 0.0, 0.1, lo_open=True)
-        mem = v.positive("solver.memory_s", p["solver.memory"])
+        mem = v.positive("solver.memory", p["solver.memory"])
         n_xi = int(p["solver.n_xi"])
         if n_xi < 2:
             raise v.ParameterError(f"solver.n_xi = {n_xi!r} is invalid: must be >= 2")
-        f_max = v.nonnegative("solver.f_max_Hz", p.get("solver.f_max", 0.0)) or None
+        f_max = v.nonnegative("solver.f_max", p.get("solver.f_max", 0.0)) or None
         cache = [greens.cache_dir() if c is None else Path(c) for c in cache_dirs] if cache_dirs else True
         pos, kw = self.s0, {}
         if self.lateral:
@@ -237,7 +237,7 @@ class TrackUnderTrain:
         self.phi = np.zeros(self.n)
         self.Fy = np.zeros(self.n)
         self.uy = np.zeros(self.n)
-        patch = v.in_range("obs.contact_patch_m", p.get("obs.contact_patch", 0.0), 0.0, 2.0 * self.obs_table.dr)
+        patch = v.in_range("obs.contact_patch", p.get("obs.contact_patch", 0.0), 0.0, 2.0 * self.obs_table.dr)
         self.observer = greens.Observer(self.obs_table, self.speed, self.s0, patch)
         self.lateral_observers = []           # both planes: the head's lateral motion at obs.s (from Fy, from F)
         if self.lateral:

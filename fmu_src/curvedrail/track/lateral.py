@@ -37,9 +37,9 @@ class LateralSection:
     def __post_init__(self):
         s = object.__setattr__
         s(self, "shear_coef", v.in_range("rail.lateral_shear_coef", self.shear_coef, 0.0, 1.0, lo_open=True))
-        s(self, "z_head", v.finite("rail.head_height_m", self.z_head))
-        s(self, "z_foot", v.finite("rail.foot_height_m", self.z_foot))
-        s(self, "e_c", v.finite("rail.centroid_height_m", self.e_c))
+        s(self, "z_head", v.finite("rail.head_height", self.z_head))
+        s(self, "z_foot", v.finite("rail.foot_height", self.z_foot))
+        s(self, "e_c", v.finite("rail.centroid_height", self.e_c))
 
     def uncoupled(self) -> "LateralSection":
         """The same section with every height 0: loads, fasteners and mass centre at the SC, so

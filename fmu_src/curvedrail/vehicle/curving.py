@@ -36,8 +36,8 @@ def non_compensated_acceleration(speed: float, radius: float, cant: float = 0.0,
     inf for straight track), cant h_t (m), rail_distance s (m, between the contact points),
     gravity g (m/s²)."""
     V = v.nonnegative("speed_m_per_s", speed)
-    s = v.positive("track.rail_distance_m", rail_distance)
-    h = v.finite("track.cant_m", cant)
+    s = v.positive("track.rail_distance", rail_distance)
+    h = v.finite("track.cant", cant)
     R = float(radius)
     curv = 0.0 if math.isinf(R) else 1.0 / R
     return V * V * curv - gravity * h / s
