@@ -96,28 +96,14 @@ class CurvedRailTrack(ModelSlave):
             self._rail_parameter(f"wheel.e[{i}]", f"Lateral offset of the contact point of wheel {i} from the shear "
                                                       f"centre, positive towards the centre of curvature", False)
         self._phi = [0.0] * self.n
-        for i in range(self.n):
-            self.register_variable(Real(f"F[{i + 1}]", causality=C.input, variability=V.continuous,
-                                        description=f"Contact force on the rail at wheel {i + 1}, positive down",
-                                        getter=self._get(self._F, i), setter=self._set(self._F, i)))
-        for i in range(self.n):
-            self.register_variable(Real(f"u[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                                        description=f"Rail displacement under wheel {i + 1}, positive down",
-                                        getter=self._get(self._u, i)))
-        for i in range(self.n):
-            self.register_variable(Real(f"v[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                                        description=f"Rail velocity under wheel {i + 1} (mean over the last internal step), positive down",
-                                        getter=self._get(self._v, i)))
-        for i in range(self.n):
-            self.register_variable(Real(f"u_free[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                                        description=f"Interface model: rail displacement under wheel {i + 1} at the end of the "
-                                                    f"next step (same size as the last) if its force were zero and the others' stayed as they are, positive down",
-                                        getter=self._get_interface(self._u_free, i)))
-        for i in range(self.n):
-            self.register_variable(Real(f"C[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                                        description=f"Interface model: compliance under wheel {i + 1} over the next step, "
-                                                    f"u[{i + 1}] at its end = u_free[{i + 1}] + C[{i + 1}] F[{i + 1}]",
-                                        getter=self._get_interface(self._C, i)))
+        self.register_reals("F", self._F, "Contact force on the rail at wheel {i}, positive down", "input")
+        self.register_reals("u", self._u, "Rail displacement under wheel {i}, positive down")
+        self.register_reals("v", self._v, "Rail velocity under wheel {i} (mean over the last internal step), positive down")
+        self.register_reals("u_free", self._u_free, "Interface model: rail displacement under wheel {i} at the end "
+                            "of the next step (same size as the last) if its force were zero and the others' stayed "
+                            "as they are, positive down", before=self._interface)
+        self.register_reals("C", self._C, "Interface model: compliance under wheel {i} over the next step, u[{i}] at "
+                            "its end = u_free[{i}] + C[{i}] F[{i}]", before=self._interface)
         for name, lst, desc in (
                 ("u_free2", self._u_free2, "Interface model two steps ahead (for a master that runs the vehicle one "
                                            "step ahead of the rail): rail displacement under wheel {i} at the end of "
@@ -128,28 +114,16 @@ class CurvedRailTrack(ModelSlave):
                                            "u_free2[{i}] + C2_lag1[{i}] F_next + C2[{i}] F_after"),
                 ("C2", self._C2, "Interface model two steps ahead: compliance under wheel {i} over the step after "
                                  "next for its own force over that step")):
-            for i in range(self.n):
-                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=I.exact, description=desc.format(i=i + 1),
-                                            getter=self._get_before(self._interface_ahead, lst, i)))
+            self.register_reals(name, lst, desc, before=self._interface_ahead)
         if self.lateral:
-            for i in range(self.n):
-                self.register_variable(Real(f"Fy[{i + 1}]", causality=C.input, variability=V.continuous,
-                                            description=f"Lateral force on the rail head at wheel {i + 1}, positive towards "
-                                                        f"the outside of the curve",
-                                            getter=self._get(self._Fy, i), setter=self._set(self._Fy, i)))
-            for i in range(self.n):
-                self.register_variable(Real(f"uy[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                                            description=f"Lateral displacement of the rail head under wheel {i + 1}, "
-                                                        f"positive towards the outside of the curve",
-                                            getter=self._get(self._uy, i)))
+            self.register_reals("Fy", self._Fy, "Lateral force on the rail head at wheel {i}, positive towards the "
+                                "outside of the curve", "input")
+            self.register_reals("uy", self._uy, "Lateral displacement of the rail head under wheel {i}, positive "
+                                "towards the outside of the curve")
             self._register_lateral_interface()
         if self.roll:
-            for i in range(self.n):
-                self.register_variable(Real(f"phi[{i + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                                            description=f"Rail twist (roll about the rail axis) under wheel {i + 1}"
-                                                        + (", positive moving the head outward" if self.lateral else ""),
-                                            getter=self._get(self._phi, i)))
+            self.register_reals("phi", self._phi, "Rail twist (roll about the rail axis) under wheel {i}"
+                                + (", positive moving the head outward" if self.lateral else ""))
         for k, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=f"Rail vertical {what} at the observation point obs.s, positive down",
@@ -174,7 +148,7 @@ class CurvedRailTrack(ModelSlave):
         self._substeps = 0
         if K <= 0:
             return
-        n, C, V, I = self.n, Fmi2Causality, Fmi2Variability, Fmi2Initial
+        n = self.n
         self._rail_parameter("coupling.substeps", f"Communication step in internal steps for the substep interface "
                                  f"(F_sub in; u_sub, u_free_sub, C_sub, obs.*_sub out): 0 (off) or {K}", True)
         self._F_sub = [x for x in self._F for _ in range(K)]
@@ -183,67 +157,40 @@ class CurvedRailTrack(ModelSlave):
         self._obs_sub = [0.0] * (3 * K)
         self._sub_of = None
         self.STATE = self.STATE + ("_F_sub", "_u_sub", "_u_free_sub", "_C_sub", "_obs_sub", "_substeps")
-        for i in range(n):
-            for k in range(K):
-                self.register_variable(Real(f"F_sub[{i + 1},{k + 1}]", causality=C.input, variability=V.continuous,
-                                            description=f"Contact force on the rail at wheel {i + 1} over internal step "
-                                                        f"{k + 1} of the step (coupling.substeps = {K}), positive down",
-                                            getter=self._get(self._F_sub, i * K + k), setter=self._set(self._F_sub, i * K + k)))
-        for i in range(n):
-            for k in range(K):
-                self.register_variable(Real(f"u_sub[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=I.exact, description=f"Rail displacement under wheel {i + 1} after "
-                                                                         f"internal step {k + 1} of the last step",
-                                            getter=self._get(self._u_sub, i * K + k)))
-        for i in range(n):
-            for k in range(K):
-                self.register_variable(Real(f"u_free_sub[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=I.exact,
-                                            description=f"Substep interface model: rail displacement under wheel {i + 1} "
-                                                        f"after internal step {k + 1} of the next step if its force were "
-                                                        f"zero over it and the others' stayed as they are",
-                                            getter=self._get_before(self._interface_sub, self._u_free_sub, i * K + k)))
-        self._register_packed("C_sub", self._C_sub, self._interface_sub, lambda i, k, j: (
-            f"Substep interface model: displacement under wheel {i} after internal step {k} of the next step per "
-            f"unit own force over its internal step {j}; u_sub[{i},k] = u_free_sub[{i},k] + sum_j C_sub[{i},k,j] "
-            f"F_sub[{i},j]"))
+        self.register_reals("F_sub", self._F_sub, "Contact force on the rail at wheel {i} over internal step {k} of "
+                            f"the step (coupling.substeps = {K}), positive down", "input", shape=(n, K))
+        self.register_reals("u_sub", self._u_sub, "Rail displacement under wheel {i} after internal step {k} of the "
+                            "last step", shape=(n, K))
+        self.register_reals("u_free_sub", self._u_free_sub, "Substep interface model: rail displacement under wheel "
+                            "{i} after internal step {k} of the next step if its force were zero over it and the "
+                            "others' stayed as they are", shape=(n, K), before=self._interface_sub)
+        self.register_packed("C_sub", self._C_sub, n, K, "Substep interface model: displacement under wheel {i} after "
+                             "internal step {k} of the next step per unit own force over its internal step {j}; "
+                             "u_sub[{i},k] = u_free_sub[{i},k] + sum_j C_sub[{i},k,j] F_sub[{i},j]",
+                             before=self._interface_sub)
         # the model after the coming step, given the F_sub set for it (direct feedthrough)
         self._u_next, self._u_free_sub_next = [0.0] * n, [0.0] * (n * K)
         self._C_sub_next = [0.0] * (n * K * (K + 1) // 2)
         self._next_of, self._C_next_done, self._next_used = None, False, False
         self.STATE = self.STATE + ("_u_next", "_u_free_sub_next", "_C_sub_next")
-        for i in range(n):
-            self.register_variable(Real(f"u_next[{i + 1}]", causality=C.output, variability=V.continuous,
-                                        initial=I.exact,
-                                        description=f"Rail displacement under wheel {i + 1} at the end of the coming "
-                                                    f"step under the forces F_sub set for it (before doStep)",
-                                        getter=self._get_before(self._interface_next, self._u_next, i)))
-        for i in range(n):
-            for k in range(K):
-                self.register_variable(Real(
-                    f"u_free_sub_next[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous, initial=I.exact,
-                    description=f"As u_free_sub[{i + 1},{k + 1}], for the step after the coming one, given the F_sub "
-                                f"set for the coming one (the other wheels' forces then held at their last value)",
-                    getter=self._get_before(self._interface_next, self._u_free_sub_next, i * K + k)))
-        self._register_packed("C_sub_next", self._C_sub_next, self._interface_C_next, lambda i, k, j: (
-            f"As C_sub[{i},{k},{j}], for the step after the coming one (independent of the inputs)"))
+        self.register_reals("u_next", self._u_next, "Rail displacement under wheel {i} at the end of the coming step "
+                            "under the forces F_sub set for it (before doStep)", before=self._interface_next)
+        self.register_reals("u_free_sub_next", self._u_free_sub_next, "As u_free_sub[{i},{k}], for the step after "
+                            "the coming one, given the F_sub set for the coming one (the other wheels' forces then "
+                            "held at their last value)", shape=(n, K), before=self._interface_next)
+        self.register_packed("C_sub_next", self._C_sub_next, n, K, "As C_sub[{i},{k},{j}], for the step after the "
+                             "coming one (independent of the inputs)", before=self._interface_C_next)
         for q, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
-            for k in range(K):
-                self.register_variable(Real(f"{name}_sub[{k + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=I.exact, description=f"Rail vertical {what} at the observation point "
-                                                                         f"after internal step {k + 1} of the last step",
-                                            getter=self._get(self._obs_sub, q * K + k)))
+            self.register_reals(f"{name}_sub", self._obs_sub, f"Rail vertical {what} at the observation point after "
+                                "internal step {i} of the last step", shape=(K,), offset=q * K)
         self._obs_lat_sub = [0.0] * (3 * K)
         if self.lateral:
             self._register_lateral_substeps(K)
             self.STATE = self.STATE + ("_obs_lat_sub",)
             for q, (name, what) in enumerate(LATERAL_OBS):
-                for k in range(K):
-                    self.register_variable(Real(f"{name}_sub[{k + 1}]", causality=C.output, variability=V.continuous,
-                                                initial=I.exact, description=f"Lateral {what} of the rail head at the "
-                                                                             f"observation point after internal step "
-                                                                             f"{k + 1} of the last step, outward",
-                                                getter=self._get(self._obs_lat_sub, q * K + k)))
+                self.register_reals(f"{name}_sub", self._obs_lat_sub, f"Lateral {what} of the rail head at the "
+                                    "observation point after internal step {i} of the last step, outward",
+                                    shape=(K,), offset=q * K)
 
     def _register_lateral_interface(self):
         """The interface model's lateral rows and columns (both planes; TrackUnderTrain.
@@ -251,7 +198,6 @@ class CurvedRailTrack(ModelSlave):
         u[i] = u_free[i] + C[i] F[i] + C_zy[i] (Fy[i] - Fy_last[i]),
         uy[i] = uy_free[i] + C_yy[i] Fy[i] + C_yz[i] (F[i] - F_last[i]);
         F_last, Fy_last: the wheel's forces over the last (internal) step. Computed on first read."""
-        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         n = self.n
         self._uy_free, self._C_yy, self._C_zy, self._C_yz = ([0.0] * n for _ in range(4))
         self._lat_of = None                   # forces of the last step while those are not computed
@@ -268,14 +214,10 @@ class CurvedRailTrack(ModelSlave):
                                      "C_zy[{i}] (Fy[{i}] - Fy_last)"),
                 ("C_yz", self._C_yz, "Interface model: lateral displacement under wheel {i} at the end of the next "
                                      "step per unit own vertical force (see C_yy)")):
-            for i in range(n):
-                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=I.exact, description=desc.format(i=i + 1),
-                                            getter=self._get_before(self._interface_lateral, lst, i)))
+            self.register_reals(name, lst, desc, before=self._interface_lateral)
 
     def _register_lateral_substeps(self, K):
         """The substep interface's lateral columns (both planes): C_zy_sub[i,k], C_yz_sub[i,k]."""
-        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         n = self.n
         self._C_zy_sub, self._C_yz_sub = [0.0] * (n * K), [0.0] * (n * K)
         self._lat_sub_of = None
@@ -289,12 +231,7 @@ class CurvedRailTrack(ModelSlave):
                                              "of the next step per unit own vertical force over its internal step {k}; "
                                              "uy[{i}] = uy_free[{i}] + C_yy[{i}] Fy[{i}] + sum_k C_yz_sub[{i},k] "
                                              "(F_sub[{i},k] - F_last)")):
-            for i in range(n):
-                for k in range(K):
-                    self.register_variable(Real(f"{name}[{i + 1},{k + 1}]", causality=C.output,
-                                                variability=V.continuous, initial=I.exact,
-                                                description=desc.format(i=i + 1, k=k + 1),
-                                                getter=self._get_before(self._interface_lateral_sub, lst, i * K + k)))
+            self.register_reals(name, lst, desc, shape=(n, K), before=self._interface_lateral_sub)
 
     def _interface_lateral(self):
         """uy_free, C_yy, C_zy, C_yz of the coming step (computed on the first read after a step)."""
@@ -318,18 +255,6 @@ class CurvedRailTrack(ModelSlave):
         _, _, C_yz, C_zy = self.model.interface_lateral(self.K_sub, self._lat_sub_of)
         self._C_yz_sub[:], self._C_zy_sub[:] = C_yz.ravel().tolist(), C_zy.ravel().tolist()
         self._lat_sub_of = None
-
-    def _register_packed(self, name, lst, hook, describe):
-        """Outputs name[i,k,j] (j <= k, 1-based; m/N) read from lst packed wheel by wheel by rows
-        after ``hook``; describe(i, k, j) gives each description."""
-        n, K, r = self.n, self.K_sub, 0
-        for i in range(1, n + 1):
-            for k in range(1, K + 1):
-                for j in range(1, k + 1):
-                    self.register_variable(Real(
-                        f"{name}[{i},{k},{j}]", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                        initial=Fmi2Initial.exact, description=describe(i, k, j), getter=self._get_before(hook, lst, r)))
-                    r += 1
 
     def _register_own_table(self, M):
         """The wheels' own kernels as one table (calculated parameters, set at the end of
@@ -456,9 +381,6 @@ class CurvedRailTrack(ModelSlave):
             u_free2, C_lag1, C2 = self.model.interface_ahead(self._ahead_of)
         self._u_free2[:], self._C2_lag1[:], self._C2[:] = u_free2.tolist(), C_lag1.tolist(), C2.tolist()
         self._ahead_of = None
-
-    def _get_interface(self, lst, i):
-        return self._get_before(self._interface, lst, i)
 
     def _get_fmu_state(self):
         self._interface()                     # a saved state holds u_free, C computed

@@ -85,20 +85,14 @@ class CurvedRailTrackContact(ModelSlave):
         for name, lst, desc in (("z_wheel", self._z, "Displacement of wheel {i} at its contact point, positive down "
                                                      "(any origin: its value at the start is the static position)"),
                                 ("v_wheel", self._vz, "Velocity of wheel {i} at its contact point, positive down")):
-            for i in range(n):
-                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.input, variability=V.continuous,
-                                            description=desc.format(i=i + 1), getter=self._get(lst, i),
-                                            setter=self._set(lst, i)))
+            self.register_reals(name, lst, desc, "input")
         outs = (("F", self._F, "Contact force at wheel {i}, mean over the last step, positive pressing the rail down"),
                 ("F_end", self._F_end, "Contact force at wheel {i} at the end of the last step"),
                 ("u", self._u, "Rail displacement under wheel {i}, positive down"),
                 ("v", self._v, "Rail velocity under wheel {i} (mean over the last internal step), positive down"),
                 ("contact_lost", self._lost, "1 if wheel {i} was out of contact during the last step, else 0"))
         for name, lst, desc in outs:
-            for i in range(n):
-                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=I.exact, description=desc.format(i=i + 1),
-                                            getter=self._get(lst, i)))
+            self.register_reals(name, lst, desc)
         for k, (name, what) in enumerate((("obs.u", "displacement"), ("obs.v", "velocity"), ("obs.a", "acceleration"))):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
                                         description=f"Rail vertical {what} at the observation point obs.s, positive down",
@@ -116,18 +110,12 @@ class CurvedRailTrackContact(ModelSlave):
         self.STATE = self.STATE + ("_Fy", "_uy", "_phi", "_obs_lat", "_lat_stale")
         for spec in LATERAL_PARAMETERS:
             self.register_parameter(spec.name, self.p, spec.description)
-        for i in range(n):
-            self.register_variable(Real(f"Fy[{i + 1}]", causality=C.input, variability=V.continuous,
-                                        description=f"Lateral force on the rail head at wheel {i + 1}, positive towards "
-                                                    f"the outside of the curve, held over the step",
-                                        getter=self._get(self._Fy, i), setter=self._set(self._Fy, i)))
+        self.register_reals("Fy", self._Fy, "Lateral force on the rail head at wheel {i}, positive towards the "
+                            "outside of the curve, held over the step", "input")
         for name, lst, desc in (("uy", self._uy, "Lateral displacement of the rail head under wheel {i}, positive "
                                                  "towards the outside of the curve"),
                                 ("phi", self._phi, "Rail twist under wheel {i}, positive moving the head outward")):
-            for i in range(n):
-                self.register_variable(Real(f"{name}[{i + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=I.exact, description=desc.format(i=i + 1),
-                                            getter=self._get_before(self._lateral_outputs, lst, i)))
+            self.register_reals(name, lst, desc, before=self._lateral_outputs)
         for k, (name, what) in enumerate((("obs.uy", "displacement"), ("obs.vy", "velocity"),
                                           ("obs.ay", "acceleration"))):
             self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,

@@ -45,7 +45,7 @@ from curvedrail.errors import CurvedRailError
 from curvedrail.models.packing import own_compliance_lookup
 from curvedrail.models.train_model import (CURVING_PARAMETERS, TRAIN_PARAMETERS, TrainModel, curving_defaults, curving_forces,
                                     train_defaults)
-from curvedrail_fmi import ModelSlave
+from curvedrail_fmi import ModelSlave, car_acceleration_rows
 
 CONFIG = "MetroTrain.json"
 
@@ -76,49 +76,21 @@ class MetroTrain(ModelSlave):
         self._z = [0.0] * n
         self._lost = [0.0] * n
         self._acc = [0.0] * (6 * nc)     # per car: carbody a, pitch, bogie 1 a, pitch, bogie 2 a, pitch
-        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for spec in TRAIN_PARAMETERS:
             self.register_spec(spec, self.p)
-        for i in range(n):
-            self.register_variable(Real(f"u_rail[{i + 1}]", causality=C.input, variability=V.continuous,
-                                        description=f"Rail displacement under wheel {i + 1}, positive down",
-                                        getter=self._get(self._u, i), setter=self._set(self._u, i)))
-        for i in range(n):
-            self.register_variable(Real(f"v_rail[{i + 1}]", causality=C.input, variability=V.continuous,
-                                        description=f"Rail velocity under wheel {i + 1}, positive down",
-                                        getter=self._get(self._v, i), setter=self._set(self._v, i)))
+        self.register_reals("u_rail", self._u, "Rail displacement under wheel {i}, positive down", "input")
+        self.register_reals("v_rail", self._v, "Rail velocity under wheel {i}, positive down", "input")
         self._u_free = [0.0] * n
         self._C = [0.0] * n
-        for i in range(n):
-            self.register_variable(Real(f"u_rail_free[{i + 1}]", causality=C.input, variability=V.continuous,
-                                        description=f"Rail interface model: rail displacement under wheel {i + 1} at the end "
-                                                    f"of the step without its own force, positive down",
-                                        getter=self._get(self._u_free, i), setter=self._set(self._u_free, i)))
-        for i in range(n):
-            self.register_variable(Real(f"C_rail[{i + 1}]", causality=C.input, variability=V.continuous,
-                                        description=f"Rail interface model: compliance under wheel {i + 1} over the step "
-                                                    f"(0: not connected, explicit coupling)",
-                                        getter=self._get(self._C, i), setter=self._set(self._C, i)))
-        outs = []
-        for i in range(n):
-            outs.append((f"F[{i + 1}]", f"Contact force at wheel {i + 1} (end of step), positive pressing the rail down", self._F, i))
-        for i in range(n):
-            outs.append((f"F_mean[{i + 1}]", f"Contact force at wheel {i + 1}, mean over the last step", self._F_mean, i))
-        for i in range(n):
-            outs.append((f"z_wheel[{i + 1}]", f"Displacement of wheel {i + 1}, positive down", self._z, i))
-        for i in range(n):
-            outs.append((f"contact_lost[{i + 1}]", f"1 if wheel {i + 1} lost contact during the last step, else 0", self._lost, i))
-        for k in range(nc):
-            c = f"car[{k + 1}]"
-            outs += [(f"{c}.a_carbody", "Carbody bounce acceleration, positive down", self._acc, 6 * k),
-                     (f"{c}.a_pitch", "Carbody pitch acceleration, positive nose down", self._acc, 6 * k + 1)]
-            for j in range(2):
-                outs += [(f"{c}.bogie[{j + 1}].a", f"Bogie {j + 1} bounce acceleration, positive down", self._acc, 6 * k + 2 + 2 * j),
-                         (f"{c}.bogie[{j + 1}].a_pitch", f"Bogie {j + 1} pitch acceleration, positive nose down",
-                          self._acc, 6 * k + 3 + 2 * j)]
-        for name, desc, lst, i in outs:
-            self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
-                                        description=desc, getter=self._get(lst, i)))
+        self.register_reals("u_rail_free", self._u_free, "Rail interface model: rail displacement under wheel {i} at "
+                            "the end of the step without its own force, positive down", "input")
+        self.register_reals("C_rail", self._C, "Rail interface model: compliance under wheel {i} over the step (0: not "
+                            "connected, explicit coupling)", "input")
+        self.register_reals("F", self._F, "Contact force at wheel {i} (end of step), positive pressing the rail down")
+        self.register_reals("F_mean", self._F_mean, "Contact force at wheel {i}, mean over the last step")
+        self.register_reals("z_wheel", self._z, "Displacement of wheel {i}, positive down")
+        self.register_reals("contact_lost", self._lost, "1 if wheel {i} lost contact during the last step, else 0")
+        self.register_outputs([row for k in range(nc) for row in car_acceleration_rows(k + 1, self._acc, 6 * k)])
         self._register_curving(bool(cfg.get("lateral", False)), cfg.get("curving", {}))
         self._register_substep_variables(int(cfg.get("substeps", 0)))
         self._register_own_table(int(cfg.get("own_table_rows", 0)) if self.K_sub else 0)
@@ -140,12 +112,8 @@ class MetroTrain(ModelSlave):
         self.STATE = self.STATE + ("_Fy",)
         for spec in CURVING_PARAMETERS:
             self.register_spec(spec, self.p_curving)
-        for i in range(self.n):
-            self.register_variable(Real(f"Fy[{i + 1}]", causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous, initial=Fmi2Initial.exact,
-                                        description=f"Lateral force of wheel {i + 1} on the rail head, towards the "
-                                                    f"outside of the curve: the quasi-static curving force",
-                                        getter=self._get(self._Fy, i)))
+        self.register_reals("Fy", self._Fy, "Lateral force of wheel {i} on the rail head, towards the outside of the "
+                            "curve: the quasi-static curving force")
 
     def _register_substep_variables(self, K):
         """The substep interface for a communication step of K internal steps of the rail (K from
@@ -169,32 +137,12 @@ class MetroTrain(ModelSlave):
         self._C_sub = [0.0] * (n * K * (K + 1) // 2)
         self._F_sub = [x for x in self._F for _ in range(K)]
         self.STATE = self.STATE + ("_u_free_sub", "_C_sub", "_F_sub", "_substeps")
-        for i in range(n):
-            for k in range(K):
-                self.register_variable(Real(f"u_rail_free_sub[{i + 1},{k + 1}]", causality=C.input,
-                                            variability=V.continuous,
-                                            description=f"Rail substep interface model: rail displacement under wheel "
-                                                        f"{i + 1} after substep {k + 1} without its own force over the step",
-                                            getter=self._get(self._u_free_sub, i * K + k),
-                                            setter=self._set(self._u_free_sub, i * K + k)))
-        r = 0
-        for i in range(n):
-            for k in range(K):
-                for j in range(k + 1):
-                    self.register_variable(Real(f"C_rail_sub[{i + 1},{k + 1},{j + 1}]", causality=C.input,
-                                                variability=V.continuous,
-                                                description=f"Rail substep interface model: displacement under wheel "
-                                                            f"{i + 1} after substep {k + 1} per unit own mean force over "
-                                                            f"substep {j + 1}",
-                                                getter=self._get(self._C_sub, r), setter=self._set(self._C_sub, r)))
-                    r += 1
-        for i in range(n):
-            for k in range(K):
-                self.register_variable(Real(f"F_sub[{i + 1},{k + 1}]", causality=C.output, variability=V.continuous,
-                                            initial=Fmi2Initial.exact,
-                                            description=f"Contact force at wheel {i + 1}, mean over substep {k + 1} "
-                                                        f"of the last step (coupling.substeps > 0)",
-                                            getter=self._get(self._F_sub, i * K + k)))
+        self.register_reals("u_rail_free_sub", self._u_free_sub, "Rail substep interface model: rail displacement "
+                            "under wheel {i} after substep {k} without its own force over the step", "input", shape=(n, K))
+        self.register_packed("C_rail_sub", self._C_sub, n, K, "Rail substep interface model: displacement under wheel "
+                             "{i} after substep {k} per unit own mean force over substep {j}", "input")
+        self.register_reals("F_sub", self._F_sub, "Contact force at wheel {i}, mean over substep {k} of the last step "
+                            "(coupling.substeps > 0)", shape=(n, K))
 
     def _register_own_table(self, M):
         """Parameters rail_own.M, rail_own.dt, rail_own.phase0[i], rail_own.C[p,l] (p <= M from the

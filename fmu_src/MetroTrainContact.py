@@ -20,14 +20,11 @@ fmi2Discard at fmi2DoStep (logged).
 import json
 from pathlib import Path
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Real
-from pythonfmu.enums import Fmi2Initial
-
 import curvedrail_fmi
 curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
 from curvedrail._validate import ParameterError
 from curvedrail.models.train_model import TRAIN_PARAMETERS, ForceDrivenTrain, train_defaults
-from curvedrail_fmi import ModelSlave
+from curvedrail_fmi import ModelSlave, car_acceleration_rows
 
 CONFIG = "MetroTrainContact.json"
 
@@ -56,29 +53,13 @@ class MetroTrainContact(ModelSlave):
             loads, z = [0.0] * n, [0.0] * n
         self._F, self._z, self._vz = list(loads), list(z), [0.0] * n
         self._acc = [0.0] * (6 * nc)
-        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for spec in TRAIN_PARAMETERS:
             self.register_spec(spec, self.p)
-        for i in range(n):
-            self.register_variable(Real(f"F[{i + 1}]", causality=C.input, variability=V.continuous,
-                                        description=f"Contact force at wheel {i + 1}, positive pressing the rail down "
-                                                    f"(pushing the wheel up), held over the step",
-                                        getter=self._get(self._F, i), setter=self._set(self._F, i)))
-        outs = [(f"z_wheel[{i + 1}]", f"Displacement of wheel {i + 1} at its contact point, positive down", self._z, i)
-                for i in range(n)]
-        outs += [(f"v_wheel[{i + 1}]", f"Velocity of wheel {i + 1}, positive down", self._vz, i) for i in range(n)]
-        for k in range(nc):
-            c = f"car[{k + 1}]"
-            outs += [(f"{c}.a_carbody", "Carbody bounce acceleration, positive down", self._acc, 6 * k),
-                     (f"{c}.a_pitch", "Carbody pitch acceleration, positive nose down", self._acc, 6 * k + 1)]
-            for j in range(2):
-                outs += [(f"{c}.bogie[{j + 1}].a", f"Bogie {j + 1} bounce acceleration, positive down", self._acc,
-                          6 * k + 2 + 2 * j),
-                         (f"{c}.bogie[{j + 1}].a_pitch", f"Bogie {j + 1} pitch acceleration, positive nose down",
-                          self._acc, 6 * k + 3 + 2 * j)]
-        for name, desc, lst, i in outs:
-            self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
-                                        description=desc, getter=self._get(lst, i)))
+        self.register_reals("F", self._F, "Contact force at wheel {i}, positive pressing the rail down (pushing the "
+                            "wheel up), held over the step", "input")
+        self.register_reals("z_wheel", self._z, "Displacement of wheel {i} at its contact point, positive down")
+        self.register_reals("v_wheel", self._vz, "Velocity of wheel {i}, positive down")
+        self.register_outputs([row for k in range(nc) for row in car_acceleration_rows(k + 1, self._acc, 6 * k)])
 
     def _publish(self):
         m = self.model

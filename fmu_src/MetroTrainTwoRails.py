@@ -25,16 +25,13 @@ fmi2Discard at fmi2DoStep (logged).
 import json
 from pathlib import Path
 
-from pythonfmu import Fmi2Causality, Fmi2Variability, Real
-from pythonfmu.enums import Fmi2Initial
-
 import curvedrail_fmi
 curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
 from curvedrail._validate import ParameterError
 from curvedrail.models.train_model import TRAIN_PARAMETERS, train_defaults
 from curvedrail.vehicle.two_sided import NDOF_CAR_2S
 from curvedrail.models.two_rail_train import TWO_SIDED_PARAMETERS, ForceDrivenTrain2s, two_sided_defaults
-from curvedrail_fmi import ModelSlave
+from curvedrail_fmi import ModelSlave, car_acceleration_rows
 
 CONFIG = "MetroTrainTwoRails.json"
 SIDES = ("left", "right")
@@ -69,16 +66,11 @@ class MetroTrainTwoRails(ModelSlave):
         self._F_left, self._F_right, self._z_left, self._v_left, self._z_right, self._v_right = out
         self._acc = [0.0] * (9 * nc)       # per car: 6 accelerations of the vertical DOFs, 3 rolls
         self._roll_acc = [0.0] * nc
-        C, V, I = Fmi2Causality, Fmi2Variability, Fmi2Initial
         for spec in TRAIN_PARAMETERS + TWO_SIDED_PARAMETERS:
             self.register_spec(spec, self.p)
         for side in SIDES:
-            lst = getattr(self, f"_F_{side}")
-            for i in range(n):
-                self.register_variable(Real(f"F_{side}[{i + 1}]", causality=C.input, variability=V.continuous,
-                                            description=f"Contact force at wheel {i + 1} of the {side} rail, positive "
-                                                        f"pressing the rail down (pushing the wheel up), held over the step",
-                                            getter=self._get(lst, i), setter=self._set(lst, i)))
+            self.register_reals(f"F_{side}", getattr(self, f"_F_{side}"), f"Contact force at wheel {{i}} of the {side} "
+                                "rail, positive pressing the rail down (pushing the wheel up), held over the step", "input")
         outs = []
         for side in SIDES:
             outs += [(f"z_{side}[{i + 1}]", f"Displacement of the contact point of wheel {i + 1} on the {side} rail, "
@@ -87,13 +79,7 @@ class MetroTrainTwoRails(ModelSlave):
                       f"positive down", getattr(self, f"_v_{side}"), i) for i in range(n)]
         for k in range(nc):
             c, a = f"car[{k + 1}]", 9 * k
-            outs += [(f"{c}.a_carbody", "Carbody bounce acceleration, positive down", self._acc, a),
-                     (f"{c}.a_pitch", "Carbody pitch acceleration, positive nose down", self._acc, a + 1)]
-            for j in range(2):
-                outs += [(f"{c}.bogie[{j + 1}].a", f"Bogie {j + 1} bounce acceleration, positive down", self._acc,
-                          a + 2 + 2 * j),
-                         (f"{c}.bogie[{j + 1}].a_pitch", f"Bogie {j + 1} pitch acceleration, positive nose down",
-                          self._acc, a + 3 + 2 * j)]
+            outs += car_acceleration_rows(k + 1, self._acc, a)
             outs += [(f"{c}.phi_carbody", "Carbody roll relative to the track plane, positive right side down",
                       self._acc, a + 6)]
             outs += [(f"{c}.bogie[{j + 1}].phi", f"Bogie {j + 1} roll relative to the track plane, positive right "
@@ -108,9 +94,7 @@ class MetroTrainTwoRails(ModelSlave):
                 outs += [(f"Fy_{side}[{i + 1}]", f"Lateral force of wheel {i + 1} on the head of the {side} rail, "
                           f"positive towards the outside of the curve: its static load times a_nc / a_n (set at the "
                           f"end of initialisation)", getattr(self, f"_Fy_{side}"), i) for i in range(n)]
-        for name, desc, lst, i in outs:
-            self.register_variable(Real(name, causality=C.output, variability=V.continuous, initial=I.exact,
-                                        description=desc, getter=self._get(lst, i)))
+        self.register_outputs(outs)
 
     def _publish(self):
         m, mod = self.model, self.model.model

@@ -37,6 +37,19 @@ def join_package(script: str) -> None:
                 module.__path__.append(folder)
 
 
+def car_acceleration_rows(k: int, store: list, base: int) -> list:
+    """The vehicle FMUs' outputs of car k (1-based): carbody bounce and pitch, each bogie's bounce
+    and pitch accelerations, at store[base .. base + 5], as rows of ModelSlave.register_outputs."""
+    c = f"car[{k}]"
+    rows = [(f"{c}.a_carbody", "Carbody bounce acceleration, positive down", store, base),
+            (f"{c}.a_pitch", "Carbody pitch acceleration, positive nose down", store, base + 1)]
+    for j in range(2):
+        rows += [(f"{c}.bogie[{j + 1}].a", f"Bogie {j + 1} bounce acceleration, positive down", store, base + 2 + 2 * j),
+                 (f"{c}.bogie[{j + 1}].a_pitch", f"Bogie {j + 1} pitch acceleration, positive nose down", store,
+                  base + 3 + 2 * j)]
+    return rows
+
+
 def escape(msg) -> str:
     """The C wrapper uses the message as a printf format: escape '%'."""
     return str(msg).replace("%", "%%")
@@ -327,6 +340,55 @@ class ModelSlave(Fmi2Slave):
         """The parameter of a ParamSpec (curvedrail.models.train_model.ParamSpec: name, unit, description,
         kind), its value in ``store``."""
         self.register_parameter(spec.name, store, spec.description, spec.kind, spec.unit)
+
+    def register_reals(self, name: str, store: list, description: str, causality: str = "output",
+                       shape: tuple | None = None, before=None, offset: int = 0):
+        """Real variables over the list ``store``: ``name[i]`` for i = 1..n, or ``name[i,k]`` with
+        ``shape`` (n, K), at ``store[offset + (i-1) K + k-1]`` (wheel-major); ``description`` is a
+        format string of i (and k). An input is set into the list; an output (initial exact) is
+        read from it, after ``before()`` when given (a value computed on first read)."""
+        shape = tuple(shape) if shape is not None else (len(store) - offset,)
+        C, V = Fmi2Causality, Fmi2Variability
+        K = shape[1] if len(shape) == 2 else 1
+        for i in range(1, shape[0] + 1):
+            for k in range(1, K + 1):
+                idx = offset + (i - 1) * K + (k - 1)
+                label = f"{name}[{i},{k}]" if len(shape) == 2 else f"{name}[{i}]"
+                desc = description.format(i=i, k=k)
+                if causality == "input":
+                    var = Real(label, causality=C.input, variability=V.continuous, description=desc,
+                               getter=self._get(store, idx), setter=self._set(store, idx))
+                else:
+                    getter = self._get(store, idx) if before is None else self._get_before(before, store, idx)
+                    var = Real(label, causality=C.output, variability=V.continuous, initial=Fmi2Initial.exact,
+                               description=desc, getter=getter)
+                self.register_variable(var)
+
+    def register_packed(self, name: str, store: list, n: int, K: int, description: str, causality: str = "output",
+                        before=None):
+        """Real variables ``name[i,k,j]`` (j <= k, 1-based) over ``store`` packed wheel by wheel by
+        rows (curvedrail.models.packing.pack_rows: store[(i-1) K (K+1)/2 + k (k-1)/2 + j-1]);
+        ``description`` a format string of i, k, j; input or output as :meth:`register_reals`."""
+        C, V, r = Fmi2Causality, Fmi2Variability, 0
+        for i in range(1, n + 1):
+            for k in range(1, K + 1):
+                for j in range(1, k + 1):
+                    desc, label = description.format(i=i, k=k, j=j), f"{name}[{i},{k},{j}]"
+                    if causality == "input":
+                        var = Real(label, causality=C.input, variability=V.continuous, description=desc,
+                                   getter=self._get(store, r), setter=self._set(store, r))
+                    else:
+                        getter = self._get(store, r) if before is None else self._get_before(before, store, r)
+                        var = Real(label, causality=C.output, variability=V.continuous, initial=Fmi2Initial.exact,
+                                   description=desc, getter=getter)
+                    self.register_variable(var)
+                    r += 1
+
+    def register_outputs(self, rows):
+        """Real outputs (initial exact) from rows (name, description, list, index)."""
+        for name, desc, lst, i in rows:
+            self.register_variable(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                                        initial=Fmi2Initial.exact, description=desc, getter=self._get(lst, i)))
 
     @staticmethod
     def _get(lst, i):
