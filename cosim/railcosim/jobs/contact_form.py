@@ -66,12 +66,59 @@ def master_for(rail: Slave, vehicle: Slave, algorithm: str, h: float) -> Master:
                   init_order=["vehicle", "rail"], algorithm=algorithm, step=h)
 
 
+def run_settings(case: dict, step: float | None, duration: float | None) -> tuple:
+    """(case, dt, h, T) of a contact-form run: the case's copy with the internal step dt and the
+    communication step h on the rail's lattice (fmus.build.contact_steps), no substeps, and the
+    duration T (s: the argument, the case's, else cases.default_duration)."""
+    sim = case.get("simulation", {})
+    dt, h = build.contact_steps(case, step)
+    case = json.loads(json.dumps(case))
+    case.setdefault("simulation", {})["dt_s"] = dt
+    case["simulation"]["substeps"] = 0
+    case.setdefault("coupling", {})["step_s"] = h
+    T = float(duration or sim.get("duration_s") or 0.0) or cases.default_duration(case)
+    return case, dt, h, T
+
+
+def rail_records(name: str, rail: Slave, n: int, end_forces: bool = False) -> list:
+    """What a run records of a contact-form rail FMU instance ``name``: u, F (F_end too if asked),
+    the accelerometer, contact_lost; in both planes uy, phi and the lateral accelerometer too."""
+    wheels = lambda var: [(name, f"{var}[{i}]") for i in range(1, n + 1)]      # noqa: E731
+    rec = wheels("u") + wheels("F") + (wheels("F_end") if end_forces else [])
+    rec += [(name, "obs.u"), (name, "obs.v"), (name, "obs.a")] + wheels("contact_lost")
+    if end_forces and "Fy[1]" in rail.vrs:
+        rec += wheels("uy") + wheels("phi") + [(name, "obs.uy"), (name, "obs.vy"), (name, "obs.ay")]
+    return rec
+
+
+def vehicle_records(vehicle: Slave) -> list:
+    """The vehicle FMU's per-car outputs (accelerations, rolls)."""
+    return [("vehicle", name) for name in vehicle.vrs if name.startswith("car[")
+            and vehicle.variables[name].causality == "output"]
+
+
+def run_summary(report, wall: float, master: Master, algorithm: str, h: float, dt: float) -> dict:
+    """The summary entries every contact-form run reports: time, wall time, real-time factor,
+    algorithm, steps and the wall-time split."""
+    from ..output.outcome import wall_split
+
+    return {"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
+            "algorithm": algorithm, "coupling_form": "contact", "step_s": h, "rail_step_s": dt,
+            "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master)}
+
+
+def write_fmu_log(out_dir: Path, master: Master):
+    """fmu_log.txt: every instance's captured log lines, prefixed by its name."""
+    (Path(out_dir) / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in master.slaves
+                                                       for line in master.slaves[name].log))
+
+
 def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = None, step: float | None = None,
                            duration: float | None = None, record_every: int | None = None, progress: bool = True,
                            fmu_dir: Path | None = None, csv: bool = False):
     """``curvedrail simulate`` of the contact form: results, spectra and plots as the force form's."""
-    from ..output.outcome import (SimulationResult, reference_bands, result_columns, spectrum_columns, summarize, unpack_dirs,
-                          wall_split)
+    from ..output.outcome import (SimulationResult, reference_bands, result_columns, spectrum_columns, summarize,
+                                  unpack_dirs)
 
     sim = case.get("simulation", {})
     asked = algorithm
@@ -83,12 +130,7 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     if algorithm not in ALGORITHMS:
         raise cases.ParameterError(f"algorithm = {algorithm!r} is invalid with coupling.form = 'contact': must be one "
                                    f"of {list(ALGORITHMS)}")
-    dt, h = build.contact_steps(case, step)
-    case = json.loads(json.dumps(case))
-    case.setdefault("simulation", {})["dt_s"] = dt
-    case["simulation"]["substeps"] = 0
-    case.setdefault("coupling", {})["step_s"] = h
-    T = float(duration or sim.get("duration_s") or 0.0) or cases.default_duration(case)
+    case, dt, h, T = run_settings(case, step, duration)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = ensure_contact_fmus(case, Path(fmu_dir) if fmu_dir else None)
@@ -101,12 +143,7 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     master = master_for(rail, vehicle, algorithm, h)
     n = sum(1 for name in rail.vrs if name.startswith("z_wheel["))
     every = int(record_every or sim.get("record_every", 1))
-    rec = ([("rail", f"u[{i}]") for i in range(1, n + 1)] + [("rail", f"F[{i}]") for i in range(1, n + 1)]
-           + [("rail", "obs.u"), ("rail", "obs.v"), ("rail", "obs.a")]
-           + [("rail", f"contact_lost[{i}]") for i in range(1, n + 1)]
-           + [("vehicle", name) for name in vehicle.vrs if name.startswith("car[")
-              and vehicle.variables[name].causality == "output"])
-    recorder = Recorder(rec, every)
+    recorder = Recorder(rail_records("rail", rail, n) + vehicle_records(vehicle), every)
     t0 = time.perf_counter()
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
@@ -114,10 +151,8 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     summary = summarize(cols, case, h * every)
     if note:
         summary["algorithm_note"] = note
-    summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
-                    "algorithm": algorithm, "coupling_form": "contact", "step_s": h, "rail_step_s": dt,
-                    "interface_model": False, "substeps": 0, "fmu_wall_s": report.step_wall_s,
-                    "wall_split_s": wall_split(wall, report, master)})
+    summary.update(run_summary(report, wall, master, algorithm, h, dt))
+    summary.update({"interface_model": False, "substeps": 0})
     bands = summary.pop("_bands")
     reference = reference_bands(case, cols, dt, h * every, bands, summary)
     if bands is not None:
@@ -125,8 +160,7 @@ def run_contact_simulation(case: dict, out_dir: Path, algorithm: str | None = No
     from ..output.plots import PlotJob
     plots = PlotJob(out_dir, cols, summary, bands, case, reference)     # beside the results
     write_results(out_dir, cols, csv)
-    (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in ("rail", "vehicle")
-                                                 for line in master.slaves[name].log))
+    write_fmu_log(out_dir, master)
 
     def metadata():
         write_metadata(out_dir / "results.json", case,

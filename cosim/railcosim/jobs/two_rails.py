@@ -30,6 +30,7 @@ from ..fmus import build
 from .. import cases
 from ..fmi.slave import Slave
 from ..coupling.master import Connection, Master, Recorder
+from .contact_form import rail_records, run_settings, run_summary, vehicle_records, write_fmu_log
 
 RAILS = ("left", "right")                   # left = inner rail of a curve
 FILES = {"rail": "CurvedRailTrackContact.fmu", "vehicle": "MetroTrainTwoRails.fmu"}
@@ -292,28 +293,22 @@ def master_for(slaves: dict, algorithm: str, h: float, rail_parameters: dict) ->
                   init_order=["vehicle", "rail_left", "rail_right"], algorithm=algorithm, step=h, parameters=params)
 
 
+#: A rail instance's variable -> its result column, of the rail (side) and the wheel (i).
+RAIL_COLUMNS = {"F": "F_contact_{side}_{i}_N", "F_end": "F_end_{side}_{i}_N", "u": "u_rail_{side}_{i}_m",
+                "contact_lost": "contact_lost_{side}_{i}", "uy": "uy_rail_{side}_{i}_m", "phi": "phi_rail_{side}_{i}_rad",
+                "obs.u": "obs_u_{side}_m", "obs.v": "obs_v_{side}_m_per_s", "obs.a": "obs_a_{side}_m_per_s2",
+                "obs.uy": "obs_uy_{side}_m", "obs.vy": "obs_vy_{side}_m_per_s", "obs.ay": "obs_ay_{side}_m_per_s2"}
+
+
 def result_columns(raw: dict) -> dict:
-    """Result columns with the rail (left, right) and units in the names."""
+    """Result columns with the rail (left, right) and units in the names (:data:`RAIL_COLUMNS`)."""
     out = {"time_s": raw.pop("time_s")}
     for k, v in raw.items():
         src, var = k.split(".", 1)
-        side = src[5:] if src.startswith("rail_") else None
-        if side and var.startswith("F["):
-            out[f"F_contact_{side}_{var[2:-1]}_N"] = v
-        elif side and var.startswith("F_end["):
-            out[f"F_end_{side}_{var[6:-1]}_N"] = v
-        elif side and var.startswith("u["):
-            out[f"u_rail_{side}_{var[2:-1]}_m"] = v
-        elif side and var.startswith("contact_lost["):
-            out[f"contact_lost_{side}_{var[13:-1]}"] = v
-        elif side and var.startswith("uy["):
-            out[f"uy_rail_{side}_{var[3:-1]}_m"] = v
-        elif side and var.startswith("phi["):
-            out[f"phi_rail_{side}_{var[4:-1]}_rad"] = v
-        elif side and var in ("obs.u", "obs.v", "obs.a", "obs.uy", "obs.vy", "obs.ay"):
-            out[{"obs.u": f"obs_u_{side}_m", "obs.v": f"obs_v_{side}_m_per_s", "obs.a": f"obs_a_{side}_m_per_s2",
-                 "obs.uy": f"obs_uy_{side}_m", "obs.vy": f"obs_vy_{side}_m_per_s",
-                 "obs.ay": f"obs_ay_{side}_m_per_s2"}[var]] = v
+        base, _, index = var.partition("[")
+        pattern = RAIL_COLUMNS.get(base if index else var) if src.startswith("rail_") else None
+        if pattern:
+            out[pattern.format(side=src[len("rail_"):], i=index[:-1])] = v
         else:
             out[f"{src}_{var}".replace("[", "_").replace("]", "").replace(".", "_")] = v
     return out
@@ -333,7 +328,7 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
                             duration: float | None = None, record_every: int | None = None, progress: bool = True,
                             fmu_dir: Path | None = None, csv: bool = False):
     """``curvedrail simulate`` of a two-rail case: results of both rails, their spectra, a plot."""
-    from ..output.outcome import summarize, unpack_dirs, wall_split
+    from ..output.outcome import summarize, unpack_dirs
     from ..output.results import write_csv, write_metadata, write_results
 
     check_two_rails(case)
@@ -344,12 +339,7 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
     if algorithm == "pipelined" and asked is None:
         note = "the case's algorithm 'pipelined' is for the force form: ran 'gauss-seidel' ([track] rails = 2)"
         algorithm = "gauss-seidel"
-    dt, h = build.contact_steps(case, step)
-    case = json.loads(json.dumps(case))
-    case.setdefault("simulation", {})["dt_s"] = dt
-    case["simulation"]["substeps"] = 0
-    case.setdefault("coupling", {})["step_s"] = h
-    T = float(duration or sim.get("duration_s") or 0.0) or cases.default_duration(case)
+    case, dt, h, T = run_settings(case, step, duration)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = ensure_fmus(case, Path(fmu_dir) if fmu_dir else None)
@@ -363,19 +353,8 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
     master = master_for(slaves, algorithm, h, paths["rail_parameters"])
     n = sum(1 for name in slaves["rail_left"].vrs if name.startswith("z_wheel["))
     every = int(record_every or sim.get("record_every", 1))
-    rec = []
-    for side in RAILS:
-        r = f"rail_{side}"
-        rec += ([(r, f"u[{i}]") for i in range(1, n + 1)] + [(r, f"F[{i}]") for i in range(1, n + 1)]
-                + [(r, f"F_end[{i}]") for i in range(1, n + 1)]
-                + [(r, "obs.u"), (r, "obs.v"), (r, "obs.a")] + [(r, f"contact_lost[{i}]") for i in range(1, n + 1)])
-        if "Fy[1]" in slaves[r].vrs:                   # both planes
-            rec += ([(r, f"uy[{i}]") for i in range(1, n + 1)] + [(r, f"phi[{i}]") for i in range(1, n + 1)]
-                    + [(r, "obs.uy"), (r, "obs.vy"), (r, "obs.ay")])
-    vehicle = slaves["vehicle"]
-    rec += [("vehicle", name) for name in vehicle.vrs if name.startswith("car[")
-            and vehicle.variables[name].causality == "output"]
-    recorder = Recorder(rec, every)
+    rec = [r for side in RAILS for r in rail_records(f"rail_{side}", slaves[f"rail_{side}"], n, end_forces=True)]
+    recorder = Recorder(rec + vehicle_records(slaves["vehicle"]), every)
     t0 = time.perf_counter()
     report = master.run(T, recorder, progress=progress)
     wall = time.perf_counter() - t0
@@ -389,17 +368,14 @@ def run_two_rail_simulation(case: dict, out_dir: Path, algorithm: str | None = N
         summary["rails"][side] = s
     if note:
         summary["algorithm_note"] = note
-    summary.update({"t_end_s": report.t_end, "wall_s": wall, "real_time_factor": wall / max(report.t_end, 1e-12),
-                    "algorithm": algorithm, "coupling_form": "contact", "rails": summary["rails"], "step_s": h,
-                    "rail_step_s": dt, "fmu_wall_s": report.step_wall_s, "wall_split_s": wall_split(wall, report, master),
-                    "inner_rail": "left"})
+    summary.update(run_summary(report, wall, master, algorithm, h, dt))
+    summary["inner_rail"] = "left"
     if bands["left"] is not None:
         b = bands["left"].bands
         write_csv(out_dir / "spectrum.csv", {"band_centre_Hz": b.centre_Hz,
                                               **{f"level_{side}_dB": bands[side].level_dB for side in RAILS}})
     write_results(out_dir, cols, csv)
-    (out_dir / "fmu_log.txt").write_text("".join(f"{name}: {line}\n" for name in master.slaves
-                                                 for line in master.slaves[name].log))
+    write_fmu_log(out_dir, master)
     write_metadata(out_dir / "results.json", case,
                    {"job": "simulate", "coupling_form": "contact", "rails": 2, "algorithm": algorithm, "step_s": h,
                     "rail_step_s": dt, "duration_s": T, "record_every": every,
