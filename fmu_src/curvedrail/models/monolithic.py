@@ -1,61 +1,24 @@
 """Monolithic vehicle-track reference solver: the yardstick for every co-simulation algorithm.
 
-The same vehicle (:class:`~curvedrail.vehicle.ContactIntegrator`, e.g. a
-:class:`~curvedrail.vehicle.VehicleModel` train) and the same rail (moving Green's functions,
-:class:`~curvedrail.greens.Convolution`) are integrated together in one process, with the
-wheel-rail contact solved implicitly at every time step.
+The same vehicle (:class:`~curvedrail.vehicle.ContactIntegrator`) and the same rail (moving
+Green's functions, :class:`~curvedrail.greens.Convolution`) integrated together in one process,
+the wheel-rail contact solved implicitly at every step k: t_k -> t_k + dt (dt = ``table.dt``,
+the table's lattice step):
 
-Discretisation (one step k: t_k -> t_{k+1} = t_k + dt, dt = ``table.dt``, the lattice step of
-the Green's function table, so that every wheel moves one lattice spacing per step):
+* rail: over the step it carries the trapezoidal mean F_rail,k = (F_k + F_{k+1}) / 2 of the
+  contact forces at the step's ends, exact for the table (u_{k+1} = u_free + C0 F_rail,k,
+  :meth:`Convolution.predict`);
+* vehicle: the rail displacement under each wheel (and the roughness) linear in time over the
+  step; the integrator's substeps <= ``h_max``;
+* coupling: u_{k+1} solves R(u) = u - u_free - C0 (F_k + F_{k+1}(u)) / 2 = 0 by Newton's method
+  (contact loss included), to max|R| <= ``tol_u`` (m); each residual restarts the vehicle at t_k.
 
-* Rail.  The rail is linear; the Green's function table gives its response *exactly* for wheel
-  forces held constant over each step (load at its mid-step position), up to the table's
-  stated memory truncation and pruning (``table.info``).  Over step k the rail carries the
-  constant force F_rail,k = (F_k + F_{k+1}) / 2, the trapezoidal mean of the contact forces at
-  the step ends; hence u_{k+1} = u_free + C0 F_rail,k with (u_free, C0) from
-  :meth:`Convolution.predict` (free response of the past forces, one-step compliance).
-* Vehicle.  The rail displacement under each wheel varies linearly in time between u_k and
-  u_{k+1} (and the roughness between r(s_i(t_k)) and r(s_i(t_{k+1})), s_i(t) = s_i0 + V t); the
-  vehicle integrator advances over the step with substeps <= ``h_max`` (exact discretisation
-  of the linear part, contact linearised at the static load, implicit quadratic hold of the
-  Hertz remainder, refinement where a wheel loses contact).  Its end-of-step contact forces
-  F_{k+1} = Hertz(delta_{k+1}) depend on u_{k+1}.
-* Coupling.  u_{k+1} solves R(u) = u - u_free - C0 (F_k + F_{k+1}(u)) / 2 = 0 (n_wheels
-  non-linear equations, contact loss included: a wheel out of contact has F = 0), by Newton's
-  method.  Each residual evaluation restarts the vehicle from its state at t_k and advances it
-  with the trial u_{k+1}; the Jacobian I + C0/2 diag(F') d(delta)/d(e) is that of one vehicle
-  substep of length dt (exact when dt <= h_max and no wheel is out of contact, otherwise a
-  close approximation, so the iteration still converges, only linearly).  Converged when
-  max|R| <= ``tol_u`` (m); the accepted vehicle state is the one evaluated at the accepted
-  u_{k+1}, and the rail is then stepped with F_rail,k.
-
-Order.  Piecewise-constant forces equal to the trapezoidal step mean and linear interpolation
-of the rail displacement within the step both make local errors O(dt^3): the scheme is
-second-order in dt for the coupling.  The Green's function table itself depends on dt (its
-frequency range ends at the Nyquist frequency 1/(2 dt); its kernel sum, the static
-compliance, converges at first order in dt in greens.py as of this writing: 5.363, 5.372,
-5.375, 5.377e-8 m/N for dt = 4e-4, 2e-4, 1e-4, 5e-5 s on the metro track), so the measured
-convergence of the whole model is what ``tests/core/test_monolithic.py`` reports.
-
-Undamped rail.  On the 6-car pass-by (24 wheels, dt = 1e-4 s) with the full ISO 3095 limit
-roughness and the paper's undamped rail, a ~1015 Hz oscillation (wheel on its Hertz spring
-against the rail near the pinned-pinned frequency) grew from about 0.4 s on until contact was
-lost at 0.9 s: a point-supported undamped rail rings without end there, and truncated kernels
-and pruned pairs cannot represent that. With the rail's causal loss factor (0.02 at 1 kHz,
-``RailSection.loss_factor``, the default of the metro case and the rail FMU) the same run stays
-bounded: contact forces 63-77 kN over 1.5 s, no contact loss (measured). Use a damped rail for
-time-domain runs.
-
-Start: static equilibrium.  The rail is preloaded with the static wheel loads
-(``Convolution(table, initial_forces=F_static)``: as if they had acted for the whole memory at
-their moving positions); the vehicle starts in static equilibrium on the rail deflection under
-the wheels at t = 0 and the roughness there.  ``F_static`` comes from
-``model.static_wheel_loads()`` when the model has it (a statically determinate vehicle, as
-every car of :class:`VehicleModel`: the loads do not depend on the rail deflection), else from
-the static equilibrium on a rigid rail.
-
-Sign conventions as everywhere: displacements positive down, contact force positive pressing
-the rail down, roughness positive = bump (compression delta = z_w - u + r).
+Both holds make local errors O(dt^3): second order in dt for the coupling (the table itself
+depends on dt: tests/core/test_monolithic.py measures the whole). Start: the rail preloaded
+with the static wheel loads, the vehicle in static equilibrium on that deflection. Signs as
+everywhere: displacements positive down, contact force positive pressing the rail down,
+roughness positive = bump (compression delta = z_w - u + r). Use a damped rail for time-domain
+runs (docs/physics.md, rail damping).
 """
 from __future__ import annotations
 

@@ -1,37 +1,16 @@
-"""The cars of the vertical half-vehicle model of a train of N cars on ONE rail, with Hertz contact.
+"""The cars of the vertical half-vehicle model: a train of N cars on ONE rail, with Hertz contact.
 
-Model (per rail; Zhai's 10-DOF vertical car model, one copy per car, cars not coupled):
-each car has carbody bounce z_c and pitch th_c, two bogies with bounce z_b and pitch th_b,
-and four wheelsets with bounce z_w. Secondary suspension (bogie-carbody) and primary
-suspension (wheelset-bogie) are linear springs with viscous dampers in parallel.
+Per car (Zhai's 10-DOF vertical model, cars not coupled): carbody bounce z_c and pitch th_c, two
+bogies (z_b, th_b), four wheelsets (z_w); primary and secondary suspensions are linear springs
+with viscous dampers in parallel, per axle box and per bogie side (the reading of the paper's
+Table 1 and the payload that brings the axle load to 140 kN: docs/physics.md, the vehicle).
 
-Conventions (every displacement is absolute, measured from the configuration where all
-springs are unstretched and every wheel just touches an undeflected, smooth rail):
-
-* vertical displacements are positive DOWN (as the rail displacement u at the interface);
-* x is the longitudinal body coordinate, positive towards the front (+s, direction of
-  travel); pitch th is positive nose DOWN, so a body point at x moves down by z + x*th;
-* contact compression delta_i = z_w,i - u_i + r_i (r: combined roughness, positive = bump);
-  contact force F_i = Hertz(delta_i) >= 0 presses the rail down and pushes the wheel up.
-
-Reading of the paper's Table 1 (suspension values).  The paper does not say how its
-suspension values are counted.  We read them as values **per bogie side** (secondary: the
-spring-damper set between the carbody and one side of one bogie) and **per axle box**
-(primary: one per wheel), i.e. they are already the per-rail values.  The full car thus
-has 4 x 2080 kN/m secondary and 8 x 2450 kN/m primary stiffness.  This reading gives
-carbody bounce/pitch 1.7-1.9 Hz and bogie bounce/pitch 8.8/5.6 Hz (typical metro:
-carbody 1-2 Hz, bogie 5-10 Hz) and static deflections 50 mm (secondary) and 26 mm (primary);
-the other reading (per bogie / per wheelset, halved per rail) puts the bogie pitch at
-4 Hz, below the typical range.  In the per-rail model the **masses and pitch inertias of the
-table are halved**; stiffnesses and dampings are used as given.
-
-Axle load.  35 t + 2 x 4.6 t + 4 x 1.42 t = 49.88 t gives only 122 kN per axle; the metro
-preset adds a payload of 7.20 t to each carbody (uniformly spread over the 19 m car, pitch
-inertia m L^2/12) so that the axle load is the paper's 140 kN (wheel load 70 kN, g = 9.81).
-
-Geometry.  Car length 19 m is the coupled length (car pitch); bogie centres 12.6 m apart
-(overhang 3.2 m from bogie centre to car end); wheelbase 2.2 m (Table 1; Table 2 says
-2.3 m).  Wheels are numbered 1..N from the front of the train; the front wheel is at the
+Conventions: displacements absolute, from the configuration with every spring unstretched and
+every wheel just touching an undeflected smooth rail; vertical positive DOWN; x forward (+s),
+pitch positive nose DOWN (a body point at x moves down by z + x th); contact compression
+delta_i = z_w,i - u_i + r_i (r: combined roughness, positive = bump), force F_i = Hertz(delta_i)
+>= 0 pressing the rail down. Wheels are numbered 1..N from the front; car length 19 m (the car
+pitch), bogie centres 12.6 m apart, wheelbase 2.2 m.
 """
 from __future__ import annotations
 

@@ -1,17 +1,14 @@
 """Time integration of the half-vehicle model: with Hertz contact (:class:`ContactIntegrator`,
 :class:`VehicleIntegrator`) and driven by given wheel forces (:class:`ForceDrivenIntegrator`).
 
-
-Time integration (class :class:`ContactIntegrator`).  The linear part, including the
-contact linearised at the static wheel loads (k0 ~ 1.19e9 N/m at 70 kN), is discretised
-exactly with ``scipy.linalg.expm`` of the augmented first-order system; over each substep
-(<= h_max, default 1e-4 s) the input e = r - u is linear in time and the non-linear
-remainder g = F(delta) - k0*delta is a quadratic in time (value and slope at the start,
-value at the end) solved implicitly at the end by Newton's method.  The result is exact
-for a linear contact and third-order accurate in the remainder; substeps where a wheel
-is out of contact are refined (8x, and 64x where a contact opens or closes).  Measured
-on one half wheelset (tests): force swinging 28-120 kN, 25 periods: 2e-4 of the range;
-with contact loss at 600 Hz: 6.5e-4 of the range (reference: DOP853, rtol 1e-12).
+:class:`ContactIntegrator`: the linear part, with the contact linearised at the static wheel
+loads (k0 ~ 1.19e9 N/m at 70 kN), discretised exactly (``scipy.linalg.expm`` of the augmented
+first-order system); over each substep (<= h_max, default 1e-4 s) the input e = r - u is linear
+in time and the non-linear remainder g = F(delta) - k0 delta a quadratic in time (value and slope
+at the start, value at the end) solved implicitly at the end by Newton's method: exact for a
+linear contact, third order in the remainder; substeps where a wheel is out of contact are
+refined (8x, 64x where a contact opens or closes). Its accuracy against DOP853:
+docs/verification.md (tests/core/test_vehicle.py).
 """
 from __future__ import annotations
 

@@ -1,60 +1,15 @@
 """Whole-car vertical model on BOTH rails: bounce, pitch and roll, cant and cant deficiency.
 
-Model (per car; cars not coupled): carbody bounce z_c, pitch th_c, roll phi_c; two bogies with
-z_b, th_b, phi_b; four wheelsets with bounce z_w and roll phi_w (the wheelset's roll is the
-difference of its two wheels' vertical motion). 17 DOFs per car, ordered
-``CAR_DOFS_2S`` = the 10 DOFs of :data:`curvedrail.vehicle.CAR_DOFS` then the 7 rolls.
-Secondary springs (bogie side <-> carbody) at lateral +-b_s, primary springs (axle box <->
-bogie frame) at +-b_p, wheel/rail contact points at +-b0; every spring a linear spring with a
-viscous damper in parallel, the values of :class:`~curvedrail.vehicle.CarParams` per bogie side
-and per axle box (docs/physics.md's reading of the paper's Table 1): the full car has 4 x k_s and
-8 x k_p, so each side of this car is exactly the half vehicle of :mod:`curvedrail.vehicle`.
-
-Conventions (a right-handed body frame x forward, y right, z down; SI units):
-
-* sides are LEFT and RIGHT looking in the direction of travel (+s); wheel i = 1..N per side is
-  numbered from the front of the train, as in the one-rail model, the left and right wheel i on
-  the same wheelset; the right contact point is at y = +b0;
-* vertical displacements positive DOWN; pitch positive nose DOWN (as :mod:`curvedrail.vehicle`);
-  roll phi positive RIGHT SIDE DOWN (rotation about +x), so a body point at lateral y moves down
-  by z + x th + y phi and a point at height h above the track plane moves right by h phi;
-* on a curve the INNER rail is on the side of the centre of curvature; ``inner_side`` says which
-  (default ``"left"``: left = inner, right = outer, and positive roll leans the car outwards);
-* heights h are measured normal to the track plane from the plane of the contact points (top of
-  rail), lateral accelerations in the track plane.
-
-Lateral load path (the model has no lateral DOFs). Each stage is rigid laterally at a joint on
-the centreline: the wheelsets at their contact points (height 0), the bogie frame to its two
-wheelsets at the primary roll centre h_p (the mean of the two), the carbody to its two bogies at
-the secondary roll centre h_s (the mean). A body's centre of gravity therefore moves laterally
-by y = T phi (:func:`lateral_jacobian`), e.g. the carbody's by h_p mean(phi_w) + (h_s - h_p)
-mean(phi_b) + (h_c - h_s) phi_c. This gives (Lagrange, small angles)
-
-* mass:  M_roll = diag(I_x) + T^T diag(m) T (rolling about a joint moves the mass sideways);
-* load:  f_roll = a_y T^T m (lateral acceleration a_y towards +y at every centre of gravity);
-* gravity stiffness (P-delta): K_g = -a_n diag(T^T m), a_n the acceleration normal to the track
-  plane (each roll carries the normal load above it on its lever); it softens every roll.
-
-With a_y = 0 the roll equations are not loaded and the bounce/pitch block is exactly twice the
-half vehicle's (bounce/pitch and roll decouple for equal sides: the cross terms of the left and
-right springs cancel). The secondary lateral flexibility (carbody sway on soft air springs) and
-the lateral curving forces are not modelled here; they belong to the lateral vehicle model.
-
-Quasi-static curving (:func:`track_plane_accelerations`). Curve radius R, speed V, cant h over
-the reference width w (2 b0 by default; EN 13803 and GB 50157 give cant over 1500 mm), cant
-angle theta = asin(h / w). In the track plane, positive towards the OUTER rail and into the
-track (centrifugal V^2/R horizontal outwards plus gravity, resolved in the canted frame):
-
-    a_nc = (V^2/R) cos(theta) - g sin(theta)       non-compensated lateral acceleration
-    a_n  =  g cos(theta) + (V^2/R) sin(theta)      normal acceleration
-
-a_nc > 0 is cant deficiency, < 0 cant excess. Moment balance of the whole car about the track
-centreline gives the load transfer per side (exact for this model, :func:`load_transfer_per_side`):
-
-    dQ_side = (Q_outer - Q_inner)/2 summed over a side = [a_nc sum(m_i h_i) + a_n sum(m_i y_i)] / (2 b0)
-
-rigid vehicle (y_i = 0): dQ_side = m a_nc h_cg / (2 b0); the second term is the suspension-roll
-correction (the centres of gravity shift outwards by y_i = T phi, phi the static rolls).
+Per car (cars not coupled) 17 DOFs, ``CAR_DOFS_2S``: the 10 of
+:data:`curvedrail.vehicle.CAR_DOFS` then the rolls of the carbody, the bogies and the four
+wheelsets. Secondary springs at +-b_s, primary at +-b_p, contact points at +-b0, with the values
+of :class:`~curvedrail.vehicle.CarParams` per bogie side and per axle box, so that each side of
+this car is exactly the half vehicle of :mod:`curvedrail.vehicle`. Left and right looking
+forwards, vertical positive DOWN, pitch nose DOWN, roll positive RIGHT SIDE DOWN; the inner rail
+is ``inner_side`` (default left). The lateral load path through the roll centres (no lateral
+DOFs), the quasi-static curving accelerations a_nc, a_n and the load transfer per side are
+derived in docs/vehicle-two-sided.md (Model; Quasi-static curving and load transfer), with the
+conventions in full.
 """
 from __future__ import annotations
 
