@@ -272,3 +272,38 @@ def test_two_rail_vehicle_fmu_table_lists_every_variable(tmp_path_factory, later
                           tmp_path_factory.mktemp("docs_two_rails"), two_rails.vehicle_units(n_cars, lateral))
     _check_table(ROOT / "docs" / "two-rails.md", "## The FMUs", fmu,
                  only_in_some_builds=() if lateral else ("Fy_left[]", "Fy_right[]"))
+
+
+def test_the_public_api_documents_its_parameters():
+    """Each entry point that docs/code.md lists as the public API says its parameters (and, for
+    a function, what it returns) in numpydoc sections, and names every argument there."""
+    import importlib
+    import inspect
+
+    text = (ROOT / "docs" / "code.md").read_text()
+    section = text.split("## The public API", 1)[1].split("\n## ", 1)[0]
+    names = re.findall(r"`((?:curvedrail|railcosim)\.[\w.]+)`", section)
+    assert len(names) >= 10, names
+    bad = []
+    for name in names:
+        parts = name.split(".")
+        for k in range(len(parts), 0, -1):
+            try:
+                obj = importlib.import_module(".".join(parts[:k]))
+                break
+            except ImportError:
+                continue
+        for attr in parts[k:]:
+            obj = getattr(obj, attr)
+        doc = inspect.getdoc(obj) or ""
+        fn = obj.__init__ if inspect.isclass(obj) else obj
+        args = [a for a in inspect.signature(fn).parameters if a not in ("self", "cls")]
+        params = doc.split("Parameters\n----------\n", 1)[-1].split("\n\n", 1)[0] if "Parameters" in doc else ""
+        listed = {n.strip() for line in params.splitlines() if line and not line[0].isspace()
+                  for n in line.split(":")[0].split(",")}
+        missing = [a for a in args if a not in listed]
+        if "Parameters\n----------" not in doc or missing:
+            bad.append(f"{name}: Parameters section {'missing' if 'Parameters' not in doc else 'lacks ' + str(missing)}")
+        if not inspect.isclass(obj) and "Returns\n-------" not in doc:
+            bad.append(f"{name}: no Returns section")
+    assert not bad, bad

@@ -208,10 +208,32 @@ class RunReport:
 
 
 class Master:
-    """Fixed-step master. ``slaves``: name -> Slave (loaded, not instantiated); ``parameters``:
-    name -> {variable: value}; ``order``: Gauss–Seidel order; ``init_order``: the order in which
-    slaves leave initialisation mode, each fed with the others' outputs just before (default
-    ``order``)."""
+    """Fixed-step co-simulation master: the interface every algorithm has (``initialize``,
+    ``step``, ``run``; :class:`railcosim.coupling.pipelined.PipelinedMaster` overrides ``run``).
+
+    Parameters
+    ----------
+    slaves : dict of str to Slave
+        Name -> slave (loaded, not instantiated).
+    connections : list of Connection
+        Output of one slave -> input of another, by names.
+    order : list of str
+        The Gauss-Seidel order.
+    algorithm : str
+        One of :data:`ALGORITHMS`: 'jacobi', 'gauss-seidel' or 'iterative' (Gauss-Seidel repeated
+        with state restore until the inputs change by less than ``tol``, at most ``max_iter``).
+    step : float
+        Communication step (s).
+    parameters : dict, optional
+        Slave name -> {variable: value}, set before initialisation.
+    tol : float
+        Convergence tolerance of the iterative algorithm (relative change of the inputs).
+    max_iter : int
+        Iterations per step of the iterative algorithm.
+    init_order : list of str, optional
+        The order in which the slaves leave initialisation mode, each fed with the others'
+        outputs just before (default ``order``).
+    """
 
     def __init__(self, slaves: dict[str, Slave], connections: list[Connection], order: list[str],
                  algorithm: str = "gauss-seidel", step: float = 1e-4, parameters: dict | None = None,
@@ -322,7 +344,22 @@ class Master:
             self.step_wall[name] += _time.perf_counter() - t0
 
     def run(self, t_end: float, recorder: Recorder, progress: bool = False) -> RunReport:
-        """Initialise, step to t_end, record; on an FMU failure stop and report it (results kept)."""
+        """Initialise, step to t_end and record; on an FMU failure stop and report it.
+
+        Parameters
+        ----------
+        t_end : float
+            End time (s).
+        recorder : Recorder
+            What to record and how often; it keeps what was recorded before a failure.
+        progress : bool
+            A progress bar (tqdm).
+
+        Returns
+        -------
+        RunReport
+            t_end reached, steps, the failure (error, failed FMU and time) if any, wall times per slave.
+        """
         self.step_wall = {n: 0.0 for n in self.slaves}
         n_steps = int(round((t_end - self.t) / self.h))
         wall0 = _time.perf_counter()

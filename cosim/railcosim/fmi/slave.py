@@ -70,6 +70,22 @@ class Slave:
 
     @classmethod
     def load(cls, name: str, path: Path, unzip_dir: str | None = None) -> "Slave":
+        """An FMU's slave, not yet instantiated.
+
+        Parameters
+        ----------
+        name : str
+            The instance name (the master's and the log's).
+        path : path
+            The .fmu file.
+        unzip_dir : str, optional
+            Where it is (or is to be) unpacked; default a temporary folder.
+
+        Returns
+        -------
+        Slave
+            With ``vrs`` (variable name -> value reference) and ``variables`` read.
+        """
         s = cls(name, Path(path).resolve())
         if unzip_dir is not None:           # fmpy hands the FMU its resources as a file URI: absolute
             unzip_dir = str(Path(unzip_dir).resolve())

@@ -16,9 +16,26 @@ from ..fmus import ssp
 
 
 def build_fmus(case_name, out_dir: Path, ship_greens: bool = True, forms=None) -> dict[str, Path]:
-    """Build the case's FMUs and SSP archives of each form in ``forms`` (default: the case's
-    coupling.form) into out_dir; returns their paths: 'rail', 'vehicle' (the force form) and
-    'rail_contact', 'vehicle_contact', and 'ssp', 'ssp_contact'."""
+    """Build the case's FMUs and SSP archives (``curvedrail build-fmus``).
+
+    Parameters
+    ----------
+    case_name : str, path or dict
+        A shipped case's name, a TOML file, or the parsed case.
+    out_dir : path
+        Where the FMUs and archives go.
+    ship_greens : bool
+        Compute (or take from the cache) the Green's function tables and ship them in the rail FMU.
+    forms : sequence of {'force', 'contact'}, optional
+        The coupling forms to build (default: the case's coupling.form).
+
+    Returns
+    -------
+    dict of str to Path
+        'rail', 'vehicle', 'ssp' (the force form); 'rail_contact', 'vehicle_contact',
+        'ssp_contact' (the contact form); a two-rail case: 'rail_contact', 'vehicle_two_rails',
+        'ssp_two_rails'.
+    """
     from curvedrail.vehicle import VehicleModel
 
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name

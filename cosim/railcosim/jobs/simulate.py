@@ -209,15 +209,51 @@ def run_simulation(case_name, out_dir: Path, algorithm: str | None = None, step:
                    fmu_dir: Path | None = None, interface: bool | None = None,
                    rail_process: bool = True, substeps: int | None = None, form: str | None = None,
                    csv: bool = False, histories: bool = True, link_fmus: bool = True) -> SimulationResult:
-    """Co-simulate the case's rail and vehicle FMUs; write results, spectra and plots.
-    ``step``: the rail's internal step (s, the model's time step), also the communication step
-    unless ``substeps`` K > 0 (default: the case's simulation.substeps): then the communication
-    step is K internal steps, coupled through the substep interface model.
-    ``rail_process``: with the pipelined algorithm, run the rail FMU in a worker process (else in
-    this one, sequentially: the same numbers). ``form``: 'force' or 'contact' (default: the case's
-    coupling.form; the contact form runs in railcosim.jobs.contact_form). ``csv``: results.csv besides
-    results.h5; ``histories`` False: neither, nor the plots (results.json and spectrum.csv only);
-    ``link_fmus``: hard links to the cached FMUs in out_dir/fmus."""
+    """Co-simulate the case's rail and vehicle FMUs (``curvedrail simulate``); write results,
+    spectra and plots. A case with ``[track] rails = 2`` runs on both rails (:mod:`.two_rails`),
+    one of the contact form in :mod:`.contact_form`. Arguments left None take the case's values.
+
+    Parameters
+    ----------
+    case_name : str, path or dict
+        A shipped case's name, a TOML file, or the parsed case.
+    out_dir : path
+        Folder of the results (made if needed).
+    algorithm : str, optional
+        'jacobi', 'gauss-seidel', 'iterative' or 'pipelined' (the force form).
+    step : float, optional
+        The rail's internal step (s), also the communication step unless ``substeps`` > 0; snapped
+        to the rail's lattice (both reported).
+    duration : float, optional
+        Simulated time (s).
+    record_every : int, optional
+        Record every that many communication steps.
+    progress : bool
+        A progress bar (tqdm).
+    fmu_dir : path, optional
+        Build or take the FMUs there instead of the FMU cache.
+    interface : bool, optional
+        Use the rail's interface model (force form).
+    rail_process : bool
+        With the pipelined algorithm, the rail FMU in a worker process (else in this one,
+        sequentially: the same numbers).
+    substeps : int, optional
+        K internal steps per communication step through the substep interface model.
+    form : {'force', 'contact'}, optional
+        The coupling form.
+    csv : bool
+        results.csv besides results.h5.
+    histories : bool
+        False: neither, nor the plots (results.json and spectrum.csv only).
+    link_fmus : bool
+        Hard links to the cached FMUs in out_dir/fmus.
+
+    Returns
+    -------
+    SimulationResult
+        The result columns, the summary (railcosim.output.outcome) and the master's report; what
+        was computed before a failure is written and returned too.
+    """
     case = cases.load_case(case_name) if not isinstance(case_name, dict) else case_name
     if form is not None:
         case = {**case, "coupling": {**case.get("coupling", {}), "form": form}}

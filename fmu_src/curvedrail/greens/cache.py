@@ -87,11 +87,39 @@ def _from_cache(name: str, folders, compute, save, load):
 def greens_table(track: Track, speed, wheel_positions, dt_target, tol=1e-4, memory_s=0.25, n_xi=16,
                  cache=True, f_max=None, offsets=None, response="contact", support_window_s=None,
                  track3d=None, kinds=None) -> GreensTable:
-    """The table from a cache folder if present (file named by :func:`table_key`), else computed
-    and cached. ``cache``: True (the user cache), a folder, a list of folders, or False.
-    ``f_max`` (Hz, default the Nyquist frequency of the step): upper limit of the frequency
-    integral; above Nyquist it reduces the first-order truncation error (see compute_greens).
-    ``support_window_s`` (s, default :data:`SUPPORT_WINDOW_S`), ``track3d``, ``kinds``: see compute_greens."""
+    """The moving Green's functions of a train's wheels: from a cache folder if there (the file
+    named by :func:`table_key`), else computed (:func:`compute_greens`) and cached.
+
+    Parameters
+    ----------
+    track : Track
+        The periodic track.
+    speed : float
+        Train speed (m/s).
+    wheel_positions : array_like
+        Arc lengths of the wheels at t = 0 (m, front first).
+    dt_target : float
+        Wanted time step (s); the table's is the lattice step d/(M V) nearest to it (:func:`lattice`).
+    tol : float
+        Truncation and pruning tolerance (relative to the peak kernel).
+    memory_s : float
+        Longest memory (s).
+    n_xi : int
+        Load positions per bay at which the kernels are tabulated.
+    cache : bool, path or list of paths
+        True (the user cache, :func:`cache_dir`), a folder, folders to search (the first is
+        written), or False.
+    f_max : float, optional
+        Upper limit of the frequency integral (Hz; default the Nyquist frequency of the step;
+        above it the first-order truncation error shrinks).
+    offsets, response, support_window_s, track3d, kinds
+        As :func:`compute_greens` (contact offsets, 'contact' or the shear centre, the refined
+        window at the supports, default :data:`SUPPORT_WINDOW_S`; both planes).
+
+    Returns
+    -------
+    GreensTable
+    """
     sw = SUPPORT_WINDOW_S if support_window_s is None else float(support_window_s)
     key = table_key(track, speed, wheel_positions, dt_target, tol, memory_s, n_xi, f_max, offsets, response, sw,
                     track3d, kinds)

@@ -191,6 +191,18 @@ class TrackUnderTrain:
     under each wheel (m, outward) and ``phi`` the twist there (rad, positive moving the head
     outward). The interface models stay per wheel for the vertical forces (the lateral forces
     held at their values); the observation point sees the vertical forces only.
+
+    Parameters
+    ----------
+    p : dict
+        The rail FMU's flat parameters (:data:`RAIL_PARAMETERS`, with ``wheel.s0[i]``,
+        ``wheel.e[i]``, and :data:`LATERAL_PARAMETERS` in both planes; :func:`rail_defaults`).
+    n_wheels : int
+        Number of wheels.
+    cache_dirs : sequence of paths
+        Folders searched for the Green's function tables (the first is written).
+    roll : bool
+        Also the twist ``phi`` under each wheel.
     """
 
     def __init__(self, p: dict, n_wheels: int, cache_dirs=(), roll: bool = False):

@@ -58,11 +58,25 @@ def mesh_nodes(length: float, support_positions, extra, h_max: float) -> np.ndar
 
 
 class FiniteBeam:
-    """A curved beam of arc length ``length`` (m) with end conditions and discrete supports.
+    """A curved beam of finite length with end conditions and discrete supports.
 
-    ``support``: a support model (params.DirectFixation or DoubleLayer) placed at each of
-    ``support_positions`` (m, inside [0, length]); ``f_max_Hz`` sets the element size so that the
-    element matrices stay well conditioned and the Wittrick–Williams count is exact up to f_max.
+    Parameters
+    ----------
+    rail : RailSection
+        The rail's section.
+    length : float
+        Arc length (m).
+    curvature : float
+        1/R (1/m; 0 straight).
+    left, right : str
+        End conditions, one of :data:`END_CONDITIONS`.
+    support : DirectFixation or DoubleLayer, optional
+        The support placed at each of ``support_positions``.
+    support_positions : sequence of float
+        Arc lengths of the supports (m, inside [0, length]).
+    f_max_Hz : float
+        Highest frequency asked for (Hz): it sets the element size, so that the element matrices
+        stay well conditioned and the Wittrick–Williams count is exact up to it.
     """
 
     def __init__(self, rail: RailSection, length: float, curvature: float = 0.0, left: str = "fork",
@@ -207,7 +221,25 @@ class FiniteBeam:
         return nodes, U
 
     def receptance(self, frequency_Hz, x, xi: float, load: str = "force", response: str = "w") -> np.ndarray:
-        """H(x, ξ, ω), shape (nf, nx): 'w' or 'phi' per unit 'force' or 'torque' (as periodic.py)."""
+        """Receptance H(x, ξ, ω) of the finite beam.
+
+        Parameters
+        ----------
+        frequency_Hz : array_like
+            Frequencies (Hz, > 0, at most f_max_Hz).
+        x : array_like
+            Response positions (m, inside [0, length]).
+        xi : float
+            Load position (m).
+        load : {'force', 'torque'}
+        response : {'w', 'phi'}
+            As :meth:`curvedrail.track.periodic.PeriodicTrack.receptance`.
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex, shape (len(frequency_Hz), len(x)).
+        """
         x = np.atleast_1d(np.asarray(x, float))
         if load not in ("force", "torque"):
             raise v.ParameterError(f"load = {load!r} is invalid: must be one of ('force', 'torque')")

@@ -181,27 +181,51 @@ def moving_load_response(track, speed: float, x_r: float = 0.0, loads=((0.0, 1.0
                          Omega: float = 0.0, f_max: float | None = None, duration: float | None = None,
                          response: str = "w", tol: float = 1e-6, s0: float | None = None,
                          f_tail: float | None = None, load: str = "force") -> MovingLoadResult:
-    """Response at x_r to loads moving at ``speed`` (m/s), as a time history.
+    """Response at a fixed receiver to loads moving over the infinite periodic track, as a time history.
 
-    ``loads``: (offset behind the first load in m, amplitude in N, positive down) pairs, e.g. a
-    train's axles; a harmonic load F cos(Ω t) when Omega (rad/s) ≠ 0. The middle of the train
-    passes x_r at the middle of the window, unless ``s0`` (m) gives the first load's position at
-    t = 0 (the response must have decayed at both ends of the window). Chosen automatically and reported in ``settings``: the window
-    T (the influence length on both sides plus the train, ×1.5), Δf = 1/T, f_max (default the larger
-    of 50 V/d and 200 Hz, at most 5 kHz) and the spectral content in the top 10 % of the band
-    (an estimate of the truncation error).
+    Frequency domain (the Floquet cell sum, docs/physics.md), then an inverse FFT. Chosen
+    automatically and reported in ``settings``: the window T (the influence length on both sides
+    plus the train, x1.5), df = 1/T, f_max (default the larger of 50 V/d and 200 Hz, at most
+    5 kHz) and the spectral content in the top 10 % of the band (an estimate of the truncation
+    error).
 
-    ``track``: a Track (out of plane: response 'w' or 'phi', vertical loads) or a lateral.Track3D
-    (both planes: ``load`` 'force', 'lateral' or 'torque', any response of field3d.RESPONSES3D;
-    moving_load_spectrum3d). The amplitudes are of that load (N, or N·m), positive down for a
-    vertical force as above, outward at the head for a lateral force.
+    Parameters
+    ----------
+    track : Track or lateral.Track3D
+        Out of plane (response 'w' or 'phi', vertical loads) or both planes (``load`` 'force',
+        'lateral' or 'torque', any response of field3d.RESPONSES3D).
+    speed : float
+        Speed of the loads (m/s).
+    x_r : float
+        Receiver position (m, arc length).
+    loads : sequence of (float, float)
+        (offset behind the first load in m, amplitude in N or N·m) pairs, e.g. a train's axles;
+        positive down for a vertical force, outward at the head for a lateral one.
+    Omega : float
+        Angular frequency (rad/s) of harmonic loads F cos(Omega t); 0: constant loads.
+    f_max : float, optional
+        Highest frequency of the spectrum (Hz).
+    duration : float, optional
+        Length of the window (s).
+    response : str
+        'w', 'phi' (out of plane) or a response of field3d.RESPONSES3D.
+    tol : float
+        Relative decay that sets the influence length.
+    s0 : float, optional
+        The first load's position at t = 0 (m); by default the middle of the train passes x_r at
+        the middle of the window (the response must have decayed at both ends).
+    f_tail : float, optional
+        Hz > f_max (response 'w' to vertical loads): the spectrum from f_max to f_tail is the free
+        rail's shear waves in closed form (:func:`free_rail_moving_load_spectrum`), the samples
+        still 1/(2 f_max) apart: what a sampled record of the rail holds (docs/kinks.md). Raised
+        to a whole multiple of f_max.
+    load : str
+        'force' (vertical), 'lateral' or 'torque'.
 
-    ``f_tail`` (Hz, > f_max; response 'w' to vertical loads): the spectrum above f_max up to f_tail is the free
-    rail's shear waves in closed form (:func:`free_rail_moving_load_spectrum`; the periodic-track
-    solution meets it in the mean within 0.3 % from 1 to 10 kHz and loses accuracy above about
-    12 kHz), and the samples, still 1/(2 f_max) apart, are those of the response with that content:
-    what a sampled record of the rail holds, images of the shear kink's flat acceleration spectrum
-    included (docs/kinks.md). f_tail is raised to a whole multiple of f_max (as used).
+    Returns
+    -------
+    MovingLoadResult
+        time_s, load_position_m (of the first load), response (m or rad), settings.
     """
     from .lateral import Track3D
 

@@ -105,8 +105,15 @@ def _decaying_power(lam, n):
 class PeriodicTrack:
     """Bloch decomposition of an infinite periodic curved track at a set of frequencies.
 
-    ``frequency_Hz``: 1-D array of frequencies > 0. Build once, then ask for receptances or states
-    at any load and response positions (arc length in m, supports at integer multiples of d).
+    Build once, then ask for receptances or states at any load and response positions (arc
+    length in m, supports at integer multiples of the spacing d).
+
+    Parameters
+    ----------
+    track : Track
+        Rail, support and spacing (:mod:`curvedrail.params`).
+    frequency_Hz : array_like
+        1-D frequencies (Hz, > 0).
     """
 
     def __init__(self, track: Track, frequency_Hz):
@@ -206,11 +213,24 @@ class PeriodicTrack:
         return Sx * self.D
 
     def receptance(self, x, xi: float, load: str = "force", response: str = "w") -> np.ndarray:
-        """Receptance H(x, ξ, ω), shape (nf, nx) complex.
+        """Receptance H(x, ξ, ω) of the infinite periodic track (docs/physics.md).
 
-        load 'force' (unit vertical force, m/N or rad/N) or 'torque' (unit torque about the rail
-        axis, m/(N·m) or rad/(N·m)); response 'w' (vertical displacement) or 'phi' (twist).
-        Displacement and force share their sign convention, so H is the same for 'positive down'.
+        Parameters
+        ----------
+        x : array_like
+            Response positions (m, arc length).
+        xi : float
+            Load position (m).
+        load : {'force', 'torque'}
+            Unit vertical force or unit torque about the rail axis.
+        response : {'w', 'phi'}
+            Vertical displacement or twist.
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex, shape (n_frequencies, len(x)): m/N, rad/N, m/(N·m) or rad/(N·m).
+            Displacement and force share their sign convention, so H is the same for 'positive down'.
         """
         if load not in LOADS:
             raise v.ParameterError(f"load = {load!r} is invalid: must be one of {LOADS}")
