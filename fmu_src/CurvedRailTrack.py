@@ -237,13 +237,7 @@ class CurvedRailTrack(ModelSlave):
         """uy_free, C_yy, C_zy, C_yz of the coming step (computed on the first read after a step)."""
         if self._lat_of is None:
             return
-        m = self.model
-        try:
-            L = m.substeps(self._h)
-            uy_free, C_yy, C_yz, C_zy = m.interface_lateral(L, self._lat_of)
-            C_yz, C_zy = C_yz.sum(axis=1), C_zy[:, -1]
-        except ParameterError:   # not a multiple of the internal step, or longer than the exact kernels
-            uy_free, C_yy, C_yz, C_zy = m.uy, 0.0 * m.uy, 0.0 * m.uy, 0.0 * m.uy
+        uy_free, C_yy, C_yz, C_zy = self.model.published_interface_lateral(self._h, self._lat_of)
         self._uy_free[:], self._C_yy[:] = uy_free.tolist(), C_yy.tolist()
         self._C_yz[:], self._C_zy[:] = C_yz.tolist(), C_zy.tolist()
         self._lat_of = None
@@ -362,11 +356,7 @@ class CurvedRailTrack(ModelSlave):
         the first read of one of them after a step: a master that does not use them pays nothing)."""
         if self._interface_of is None:
             return
-        m = self.model
-        try:
-            u_free, C = m.interface(self._h, self._interface_of)
-        except ParameterError:   # the interface step is not a multiple of the internal step
-            u_free, C = m.u, 0.0 * m.u
+        u_free, C = self.model.published_interface(self._h, self._interface_of)
         self._u_free[:] = u_free.tolist()
         self._C[:] = C.tolist()
         self._interface_of = None
@@ -375,10 +365,7 @@ class CurvedRailTrack(ModelSlave):
         """u_free2, C2_lag1, C2 (computed on the first read of one of them after a step)."""
         if self._ahead_of is None:
             return
-        if self.model.substeps(self._h) != 1:     # defined for steps of one internal step only
-            u_free2, C_lag1, C2 = self.model.u, 0.0 * self.model.u, 0.0 * self.model.u
-        else:
-            u_free2, C_lag1, C2 = self.model.interface_ahead(self._ahead_of)
+        u_free2, C_lag1, C2 = self.model.published_interface_ahead(self._h, self._ahead_of)
         self._u_free2[:], self._C2_lag1[:], self._C2[:] = u_free2.tolist(), C_lag1.tolist(), C2.tolist()
         self._ahead_of = None
 
@@ -431,9 +418,7 @@ class CurvedRailTrack(ModelSlave):
                 self.model.set_lateral_forces(self._Fy)     # held over the step
             if self._substeps:
                 K = self._substeps
-                if self.model.substeps(step_size) != K:
-                    raise ParameterError(f"step_size = {step_size!r} is invalid: with coupling.substeps = {K} it must be "
-                                         f"{K} internal steps ({K * self.model.dt!r} s)")
+                self.model.check_substeps(step_size, K)
                 if self._next_of is not None and self._next_of == self._F_sub:   # read by _interface_next
                     F_w = self._F_w
                 else:

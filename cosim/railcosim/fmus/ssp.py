@@ -18,19 +18,8 @@ The parameter values are the case's: those of ``build.rail_parameters_from_case`
 the builder set from the case). Every parameter of the model description is written, so the
 archive is self-describing.
 
-Initialisation (SSP does not fix it; tools differ). Our master lets the rail leave initialisation
-first (it needs the static wheel forces F: the vehicle's F start values are the static loads), then
-feeds the rail's static displacement u to the vehicle, which starts in static equilibrium on it.
-A tool that exchanges values during initialisation mode and lets all FMUs leave it together (libcosim)
-gives the vehicle the rail's initialisation-mode outputs (u = 0) instead: the vehicle starts on the
-undeflected rail and the run begins with a drop of the size of the static rail deflection (4-5 mm
-on the metro track, the wheels leave the rail). Initial values for the vehicle's u_rail in the
-archive do not help there: libcosim overwrites them with the connected outputs (tests/cosim/test_ssp.py).
-
-Coupling. The archive holds the explicit coupling (F, u, v). Run with a Jacobi fixed-step algorithm
-(libcosim's), it is unstable for this pair at steps of 1e-4 s and more (measured, 1-car case); the
-project's stable coupling at 5e-4 s is Gauss-Seidel with the rail's interface model (u_free, C), which
-needs a master that can order the FMUs.
+Initialisation (SSP does not fix it; tools differ) and which coupling of the archive runs stably
+under which tool: docs/cosimulation.md (other masters) and docs/modelica.md (SSP archives).
 """
 from __future__ import annotations
 

@@ -395,6 +395,38 @@ class TrackUnderTrain:
             u_free += (Cs * F_last[c._slot_src]).sum(axis=1)
         return (u_free[:nw], C[:nw]) if self.lateral else (u_free, C)
 
+    def published_interface(self, h: float, F_last=None) -> tuple[np.ndarray, np.ndarray]:
+        """What the rail FMU publishes as u_free, C for a coming step of length h: :meth:`interface`,
+        or (u, 0) where h is not a whole number of internal steps (a master then holds u)."""
+        try:
+            return self.interface(h, F_last)
+        except v.ParameterError:
+            return self.u.copy(), np.zeros_like(self.u)
+
+    def published_interface_ahead(self, h: float, F_last) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What the rail FMU publishes as u_free2, C2_lag1, C2: :meth:`interface_ahead` for steps of
+        one internal step, else (u, 0, 0)."""
+        if self.substeps(h) != 1:
+            return self.u.copy(), np.zeros_like(self.u), np.zeros_like(self.u)
+        return self.interface_ahead(F_last)
+
+    def published_interface_lateral(self, h: float, F_last) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the rail FMU publishes as uy_free, C_yy, C_yz, C_zy (both planes) for a coming step
+        of length h with the forces held: :meth:`interface_lateral` over its internal steps, C_yz
+        summed over them and C_zy at the step's end; (uy, 0, 0, 0) where it does not apply."""
+        try:
+            uy_free, C_yy, C_yz, C_zy = self.interface_lateral(self.substeps(h), F_last)
+        except v.ParameterError:   # not a multiple of the internal step, or longer than the exact kernels
+            z = np.zeros_like(self.uy)
+            return self.uy.copy(), z, z.copy(), z.copy()
+        return uy_free, C_yy, C_yz.sum(axis=1), C_zy[:, -1]
+
+    def check_substeps(self, h: float, K: int) -> None:
+        """A communication step h of the substep interface must be K internal steps (ParameterError)."""
+        if self.substeps(h) != K:
+            raise v.ParameterError(f"step_size = {h!r} is invalid: with coupling.substeps = {K} it must be "
+                                   f"{K} internal steps ({K * self.dt!r} s)")
+
     def interface_lateral(self, steps: int, F_last) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The lateral rows and columns of the interface model at each wheel (both planes): over
         the next ``steps`` internal steps, with every other wheel's forces held at their last
