@@ -380,12 +380,12 @@ def test_compiled_substep_with_rail_equals_the_numpy_code():
 
 
 def test_block_layout_holds_every_nonzero_one_block_per_car():
-    # The compiled kernel multiplies only the blocks found by vehicle._blocks (the connected
+    # The compiled kernel multiplies only the blocks found by vehicle.integrators._blocks (the connected
     # parts of the discretisation). Reference: the dense matrices themselves. For the six-car
     # train: six blocks of 20 states and 4 wheels (the cars couple only through the rail), and
     # the blocks put back together give big, Gg1 and the wheel rows exactly (no nonzero lost).
     from curvedrail.models.train_model import TrainModel, train_defaults
-    from curvedrail.vehicle import _blocks
+    from curvedrail.vehicle.integrators import _blocks
 
     tm_ = TrainModel(train_defaults(), 6)
     tm_.initialize(1e-3)

@@ -115,3 +115,31 @@ def test_every_relative_import_names_a_module(package):
     folder = ROOT / package
     bad = [f"{where}: {target}" for _, target, where in _relative_imports(folder) if _resolve(folder, target) is None]
     assert not bad, f"relative imports of modules that do not exist: {bad}"
+
+
+def test_every_import_of_the_packages_names_what_exists():
+    """Every ``from curvedrail... import x`` / ``from railcosim... import x`` in the repository's
+    Python files (also inside functions, which a run may not reach) names a module or an object
+    that exists: after the modules moved, a stale name fails here, not in the middle of a run."""
+    import importlib
+
+    files = [p for top in ("fmu_src", "cosim", "tests", "bench", "examples") for p in (ROOT / top).rglob("*.py")
+             if ".venv" not in p.parts and "egg-info" not in str(p)]
+    bad = []
+    for p in files:
+        for node in ast.walk(ast.parse(p.read_text())):
+            if not (isinstance(node, ast.ImportFrom) and node.level == 0 and node.module
+                    and node.module.split(".")[0] in ("curvedrail", "railcosim")):
+                continue
+            try:
+                mod = importlib.import_module(node.module)
+            except ImportError as exc:
+                bad.append(f"{p.relative_to(ROOT)}:{node.lineno}: {node.module} ({exc})")
+                continue
+            for a in node.names:
+                if a.name != "*" and not hasattr(mod, a.name):
+                    try:
+                        importlib.import_module(f"{node.module}.{a.name}")
+                    except ImportError:
+                        bad.append(f"{p.relative_to(ROOT)}:{node.lineno}: {node.module}.{a.name}")
+    assert not bad, bad
