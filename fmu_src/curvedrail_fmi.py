@@ -348,47 +348,43 @@ class ModelSlave(Fmi2Slave):
         format string of i (and k). An input is set into the list; an output (initial exact) is
         read from it, after ``before()`` when given (a value computed on first read)."""
         shape = tuple(shape) if shape is not None else (len(store) - offset,)
-        C, V = Fmi2Causality, Fmi2Variability
         K = shape[1] if len(shape) == 2 else 1
         for i in range(1, shape[0] + 1):
             for k in range(1, K + 1):
-                idx = offset + (i - 1) * K + (k - 1)
                 label = f"{name}[{i},{k}]" if len(shape) == 2 else f"{name}[{i}]"
-                desc = description.format(i=i, k=k)
-                if causality == "input":
-                    var = Real(label, causality=C.input, variability=V.continuous, description=desc,
-                               getter=self._get(store, idx), setter=self._set(store, idx))
-                else:
-                    getter = self._get(store, idx) if before is None else self._get_before(before, store, idx)
-                    var = Real(label, causality=C.output, variability=V.continuous, initial=Fmi2Initial.exact,
-                               description=desc, getter=getter)
-                self.register_variable(var)
+                self._register_real(label, description.format(i=i, k=k), causality, store,
+                                    offset + (i - 1) * K + (k - 1), before)
 
     def register_packed(self, name: str, store: list, n: int, K: int, description: str, causality: str = "output",
                         before=None):
         """Real variables ``name[i,k,j]`` (j <= k, 1-based) over ``store`` packed wheel by wheel by
         rows (curvedrail.models.packing.pack_rows: store[(i-1) K (K+1)/2 + k (k-1)/2 + j-1]);
         ``description`` a format string of i, k, j; input or output as :meth:`register_reals`."""
-        C, V, r = Fmi2Causality, Fmi2Variability, 0
+        r = 0
         for i in range(1, n + 1):
             for k in range(1, K + 1):
                 for j in range(1, k + 1):
-                    desc, label = description.format(i=i, k=k, j=j), f"{name}[{i},{k},{j}]"
-                    if causality == "input":
-                        var = Real(label, causality=C.input, variability=V.continuous, description=desc,
-                                   getter=self._get(store, r), setter=self._set(store, r))
-                    else:
-                        getter = self._get(store, r) if before is None else self._get_before(before, store, r)
-                        var = Real(label, causality=C.output, variability=V.continuous, initial=Fmi2Initial.exact,
-                                   description=desc, getter=getter)
-                    self.register_variable(var)
+                    self._register_real(f"{name}[{i},{k},{j}]", description.format(i=i, k=k, j=j), causality,
+                                        store, r, before)
                     r += 1
+
+    def _register_real(self, label: str, desc: str, causality: str, store: list, idx: int, before=None):
+        """A continuous Real over store[idx]: an input (set into the list) or an output (initial
+        exact, read after ``before()`` when given)."""
+        C, V = Fmi2Causality, Fmi2Variability
+        if causality == "input":
+            var = Real(label, causality=C.input, variability=V.continuous, description=desc,
+                       getter=self._get(store, idx), setter=self._set(store, idx))
+        else:
+            getter = self._get(store, idx) if before is None else self._get_before(before, store, idx)
+            var = Real(label, causality=C.output, variability=V.continuous, initial=Fmi2Initial.exact,
+                       description=desc, getter=getter)
+        self.register_variable(var)
 
     def register_outputs(self, rows):
         """Real outputs (initial exact) from rows (name, description, list, index)."""
         for name, desc, lst, i in rows:
-            self.register_variable(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.exact, description=desc, getter=self._get(lst, i)))
+            self._register_real(name, desc, "output", lst, i)
 
     @staticmethod
     def _get(lst, i):
