@@ -24,15 +24,23 @@ def join_package(script: str) -> None:
     """Make this FMU's copy of the curvedrail package serve the modules that the FMUs already
     loaded in this process lack. Every pythonfmu FMU in a host shares one interpreter, so the
     first FMU's ``curvedrail`` is the one imported; and each FMU ships only the modules it needs
-    (railcosim.fmus.build.shipped_modules). Each loaded package's ``__path__`` therefore gets this
-    FMU's folder of it too; a package imported later finds all of them itself
-    (``pkgutil.extend_path`` in its ``__init__``). Call it first in an entry script."""
+    (railcosim.fmus.build.shipped_modules). This FMU's package folder is registered in
+    ``curvedrail._copies.COPIES`` and added to the ``__path__`` of every package already loaded
+    (a package loaded later adds it itself). Call it first in an entry script."""
+    import importlib
     from pathlib import Path
 
-    root = Path(script).resolve().parent
+    if "curvedrail" not in sys.modules:            # the first FMU: its copy is the one imported
+        return
+    root = Path(script).resolve().parent / "curvedrail"
+    if not root.is_dir():
+        return
+    copies = importlib.import_module("curvedrail._copies").COPIES
+    if str(root) not in copies:
+        copies.append(str(root))
     for name, module in list(sys.modules.items()):
         if (name == "curvedrail" or name.startswith("curvedrail.")) and isinstance(getattr(module, "__path__", None), list):
-            folder = str(root.joinpath(*name.split(".")))
+            folder = str(root.joinpath(*name.split(".")[1:]))
             if folder not in module.__path__ and os.path.isdir(folder):
                 module.__path__.append(folder)
 

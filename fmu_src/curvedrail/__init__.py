@@ -9,7 +9,6 @@ the FMUs step, and the monolithic reference), :mod:`.kernels` (compiled numba tw
 The names below are imported on first use (PEP 562), so that a module of one role does not load
 the others (an FMU ships and imports only the modules it needs).
 """
-__path__ = __import__("pkgutil").extend_path(__path__, __name__)   # every FMU's copy (curvedrail_fmi.join_package)
 from .errors import ConvergenceError, CurvedRailError, ParameterError
 from .params import (CHN60, DirectFixation, DoubleLayer, Hysteretic, Kelvin, RailSection, Track,
                      Zener, ballasted_double_layer, metro_direct_fixation)

@@ -9,6 +9,7 @@
 - The build option `[fmu] master_variables = false` leaves out the variables only our master uses
   (substep interface, own-kernel tables): counts checked here, listed in docs/fmus.md.
 """
+import importlib.util
 import json
 import os
 import subprocess
@@ -95,13 +96,67 @@ def test_each_fmu_ships_the_modules_of_its_roles_only(tmp_path_factory):
             return {n[len("resources/curvedrail/"):] for n in z.namelist()
                     if n.startswith("resources/curvedrail/") and n.endswith(".py")}
     rail, vehicle = shipped("CurvedRailTrack.fmu"), shipped("MetroTrain.fmu")
-    shared = {"__init__.py", "errors.py", "_validate.py", "params.py", "models/packing.py", "kernels/__init__.py"}
+    shared = {"__init__.py", "_copies.py", "errors.py", "_validate.py", "params.py", "models/packing.py", "kernels/__init__.py"}
     assert shared <= rail and shared <= vehicle
     assert {"greens/engines.py", "track/periodic.py", "models/track_model.py", "kernels/rail.py"} <= rail
     assert {"vehicle/integrators.py", "models/train_model.py", "kernels/vehicle.py"} <= vehicle
     assert not {n for n in rail if n.startswith("vehicle/")} | {"models/train_model.py"} & rail
     assert not {n for n in vehicle if n.startswith(("track/", "greens/"))} | {"models/track_model.py"} & vehicle
     assert "track/moving.py" not in rail and "models/monolithic.py" not in rail | vehicle   # references only
+
+
+#: Both FMUs in one fmpy process, in the order given, with every curvedrail import served from the
+#: FMUs' own resources (a finder ahead of the installed package looks only there); prints where
+#: each curvedrail module came from and which compiled kernels loaded.
+_OWN_COPIES = textwrap.dedent("""
+    import importlib.machinery, json, sys
+    class FromFMUsOnly:
+        def find_spec(self, name, path=None, target=None):
+            if name != "curvedrail":
+                return None
+            spec = importlib.machinery.PathFinder.find_spec(name, [p for p in sys.path if p.endswith("resources")])
+            if spec is None:
+                raise ModuleNotFoundError("curvedrail: not in any FMU's resources")
+            return spec
+    sys.meta_path.insert(0, FromFMUsOnly())
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    d, files = sys.argv[1], sys.argv[2:]
+    dirs, slaves = [], []
+    for f in files:
+        md = read_model_description(f"{d}/{f}")
+        dirs.append(str(extract(f"{d}/{f}")))
+        s = FMU2Slave(guid=md.guid, unzipDirectory=dirs[-1], modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=f)
+        s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.exitInitializationMode()
+        slaves.append(s)
+    for k in range(5):
+        for s in slaves:
+            s.doStep(k * 5e-4, 5e-4)
+    from curvedrail import kernels
+    files = {n: m.__file__ for n, m in sys.modules.items() if n.split(".")[0] == "curvedrail" and getattr(m, "__file__", None)}
+    print("OUT:" + json.dumps({"dirs": dirs, "files": files, "kernels": {k: m is not None for k, m in kernels._loaded.items()}}))
+""")
+
+
+@pytest.mark.parametrize("order", [("CurvedRailTrack.fmu", "MetroTrain.fmu"), ("MetroTrain.fmu", "CurvedRailTrack.fmu")])
+def test_fmus_run_from_their_own_copies_in_one_process(tmp_path_factory, tmp_path, order):
+    # Each FMU ships only its modules and the first FMU's curvedrail is the one imported; the
+    # second FMU's modules must come from its own copy (curvedrail_fmi.join_package). Reference:
+    # where Python actually loaded every curvedrail module from, with the installed package out of
+    # reach (no package registry needed, unlike the fresh-environment test below), in both orders.
+    fmus = small_fmus(tmp_path_factory)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), CURVEDRAIL_CACHE=str(tmp_path / "greens"))
+    r = subprocess.run([sys.executable, "-c", _OWN_COPIES, str(fmus), *order], capture_output=True, text=True,
+                       env=env, cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.split("OUT:")[1].splitlines()[0])
+    outside = {n: f for n, f in out["files"].items() if not any(f.startswith(d) for d in out["dirs"])}
+    assert not outside, outside
+    first = {n for n, f in out["files"].items() if f.startswith(out["dirs"][0])}
+    assert len(first) < len(out["files"])           # the second FMU served modules the first lacks
+    if importlib.util.find_spec("numba") is not None:
+        assert out["kernels"] == {"rail": True, "vehicle": True}
 
 
 def test_fmus_run_with_plain_fmpy_in_a_fresh_environment(tmp_path_factory, tmp_path):

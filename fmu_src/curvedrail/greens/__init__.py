@@ -4,7 +4,9 @@
 the receptance's range), :mod:`.tailfit` (the kernels' tails as damped exponentials), :mod:`.engines`
 (the convolutions and the gathered outputs), :mod:`.cache` (tables on disk), :mod:`.observer` (the
 fixed observation point). The names below are the package's public API."""
-__path__ = __import__("pkgutil").extend_path(__path__, __name__)   # every FMU's copy (curvedrail_fmi.join_package)
+from .._copies import with_copies
+
+__path__ = with_copies(__path__, __name__)   # every FMU's copy (curvedrail._copies)
 from .tables import (GreensTable, SUPPORT_WINDOW_S, WHEEL_F_MAX_HZ, compute_greens, default_f_max, lattice)
 from .shear import (BLEND_FROM, BLEND_TO, SHEAR_F_MAX_HZ, SHEAR_LAGS, SHEAR_LAG_DF_HZ, SHEAR_LAG_F_HZ,
                     SHEAR_POINTS, shear_tail_applies)

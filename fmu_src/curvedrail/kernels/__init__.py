@@ -12,7 +12,9 @@ compiled once per machine and source version.
 """
 from __future__ import annotations
 
-__path__ = __import__("pkgutil").extend_path(__path__, __name__)   # every FMU's copy (curvedrail_fmi.join_package)
+from .._copies import with_copies
+
+__path__ = with_copies(__path__, __name__)   # every FMU's copy (curvedrail._copies)
 
 import hashlib
 import importlib.util

@@ -2,4 +2,6 @@
 (:mod:`.track_model`), the train (:mod:`.train_model`), the rail with the contact inside
 (:mod:`.contact_track`), the train on both rails (:mod:`.two_rail_train`); and the monolithic
 vehicle-track solver that is the co-simulation's reference (:mod:`.monolithic`)."""
-__path__ = __import__("pkgutil").extend_path(__path__, __name__)   # every FMU's copy (curvedrail_fmi.join_package)
+from .._copies import with_copies
+
+__path__ = with_copies(__path__, __name__)   # every FMU's copy (curvedrail._copies)

@@ -2,4 +2,6 @@
 plane :mod:`.field`, both planes :mod:`.field3d`, the lateral data :mod:`.lateral`), the infinite
 periodic track (Floquet: :mod:`.periodic`, :mod:`.periodic3d`), finite beams (:mod:`.finite`,
 :mod:`.finite3d`) and moving loads on them (:mod:`.moving`, :mod:`.moving_finite`)."""
-__path__ = __import__("pkgutil").extend_path(__path__, __name__)   # every FMU's copy (curvedrail_fmi.join_package)
+from .._copies import with_copies
+
+__path__ = with_copies(__path__, __name__)   # every FMU's copy (curvedrail._copies)
