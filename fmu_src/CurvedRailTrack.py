@@ -39,8 +39,9 @@ import curvedrail_fmi
 curvedrail_fmi.join_package(__file__)   # before any curvedrail import: the FMUs of a process share it
 import curvedrail.track.periodic
 from curvedrail._validate import ParameterError
+from curvedrail.models.packing import pack_rows
 from curvedrail.models.track_model import (LATERAL_PARAMETERS, RAIL_PARAMETERS, TrackUnderTrain, lateral_defaults,
-                                   rail_defaults, pack_rows)
+                                   rail_defaults)
 from curvedrail_fmi import ModelSlave
 
 CONFIG = "CurvedRailTrack.json"

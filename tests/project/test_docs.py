@@ -93,8 +93,12 @@ def test_named_files_and_tests_exist(doc):
     assert not bad, f"{doc.name} names files or tests that do not exist: {sorted(set(bad))}"
 
 
-def _resolve_dotted(name: str) -> bool:
-    """Whether ``a.b.c`` is a module, or an attribute (at any depth) of the longest module prefix."""
+_MISSING = object()
+
+
+def _dotted_object(name: str):
+    """The module ``a.b.c`` names, or the attribute (at any depth) of its longest module prefix;
+    _MISSING if neither exists."""
     import importlib
 
     parts = name.split(".")
@@ -107,9 +111,9 @@ def _resolve_dotted(name: str) -> bool:
             for attr in parts[k:]:
                 obj = getattr(obj, attr)
         except AttributeError:
-            return False
-        return True
-    return False
+            return _MISSING
+        return obj
+    return _MISSING
 
 
 @pytest.mark.parametrize("doc", [d for d in DOCS if d.name != "CHANGELOG.md"], ids=lambda p: p.name)
@@ -119,7 +123,7 @@ def test_named_python_objects_exist(doc):
     names = set()
     for span in _code_spans(doc.read_text()):
         names |= set(re.findall(r"(?<![\w/.-])((?:curvedrail|railcosim)(?:\.[A-Za-z_]\w*)+)", span))
-    bad = sorted(n for n in names if not _resolve_dotted(n.rstrip(".")))
+    bad = sorted(n for n in names if _dotted_object(n.rstrip(".")) is _MISSING)
     assert not bad, f"{doc.name}: names no module or object: {bad}"
 
 
@@ -277,7 +281,6 @@ def test_two_rail_vehicle_fmu_table_lists_every_variable(tmp_path_factory, later
 def test_the_public_api_documents_its_parameters():
     """Each entry point that docs/code.md lists as the public API says its parameters (and, for
     a function, what it returns) in numpydoc sections, and names every argument there."""
-    import importlib
     import inspect
 
     text = (ROOT / "docs" / "code.md").read_text()
@@ -286,15 +289,8 @@ def test_the_public_api_documents_its_parameters():
     assert len(names) >= 10, names
     bad = []
     for name in names:
-        parts = name.split(".")
-        for k in range(len(parts), 0, -1):
-            try:
-                obj = importlib.import_module(".".join(parts[:k]))
-                break
-            except ImportError:
-                continue
-        for attr in parts[k:]:
-            obj = getattr(obj, attr)
+        obj = _dotted_object(name)
+        assert obj is not _MISSING, name
         doc = inspect.getdoc(obj) or ""
         fn = obj.__init__ if inspect.isclass(obj) else obj
         args = [a for a in inspect.signature(fn).parameters if a not in ("self", "cls")]

@@ -2,7 +2,8 @@
 
 Contract of an entry script (fmu_src/<Model>.py, class <Model>): it reads ``<Model>.json`` from its
 resources folder (number of wheels, default parameter values, start values of inputs) and needs
-the ``curvedrail`` package, which is bundled into the resources. pythonfmu writes no units and no
+the modules of the ``curvedrail`` package it imports, which are bundled into the resources
+(:func:`shipped_modules`). pythonfmu writes no units and no
 output dependencies: :func:`postprocess_model_description` adds UnitDefinitions, the unit of every
 Real and ``dependencies=""`` for outputs that do not depend directly on any input (a master that
 sees false feedthrough reports an algebraic loop).

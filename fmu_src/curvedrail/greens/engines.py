@@ -1,11 +1,11 @@
 """The convolution engines of the rail FMU: the plain ring-buffer convolution, the one with
 damped-exponential tails, and the force history with its gathered outputs.
 
-position.
-
 Convolution engine. A ring buffer holds the future displacement under every wheel due to the
 forces already applied; applying the forces of one step adds their kernels (a table row per pair)
 to it. The response at the end of the step is exact for piecewise-constant forces, up to the
+stated truncation and pruning of the table. Its state (buffer, step count) can be saved and
+restored exactly.
 """
 from __future__ import annotations
 

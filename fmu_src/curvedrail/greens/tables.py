@@ -19,6 +19,8 @@ The integral is a midpoint sum on ω_k = (k + ½)Δω up to the Nyquist frequenc
 chosen so that the (anti-)periodic time aliasing 1/Δf is three memory lengths. The memory is
 truncated where the kernel has decayed below ``tol`` of its peak; pairs whose kernel stays below
 ``tol`` of the self-kernel are pruned. Both are reported (``info``). Kernels are tabulated at
+``n_xi`` load positions per bay and interpolated (periodic cubic spline) to every lattice
+position.
 """
 from __future__ import annotations
 

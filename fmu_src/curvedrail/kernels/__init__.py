@@ -58,7 +58,10 @@ def load(name: str):
 
 
 def _import_cached_copy(name: str):
-    src = next(f for f in (Path(d) / f"{name}.py" for d in __path__) if f.is_file()).read_bytes()
+    files = [f for f in (Path(d) / f"{name}.py" for d in __path__) if f.is_file()]
+    if not files:
+        raise FileNotFoundError(f"kernel module {name}.py in none of {list(__path__)}")
+    src = files[0].read_bytes()
     digest = hashlib.sha256(src).hexdigest()[:16]
     root = _cache_root()
     root.mkdir(parents=True, exist_ok=True)
